@@ -31,12 +31,15 @@ def test_droop_governors_settle_the_frequency_after_a_load_step(cases):
 
 def test_a_100_ms_switchboard_fault_is_beyond_the_ships_critical_clearing_time(cases):
     """Table F.2's H = 0.1 s: a bolted 100 ms fault at the main switchboard unloads both
-    generators, which gain ~0.3 pu of speed, and the propulsion motors stall after clearing."""
+    generators, which gain ~0.3 pu of speed in it (Pm / 2H = 2.5 pu/s) and, with the stalling
+    motors holding the voltage down after clearing, run away."""
     sim = Simulator(cases("aens"), batch=2)
     net = sim.system.net
     sim.add_events(line_fault(net, 1, 2, 0.1, 0.2, "keep"), scenarios=[0])
     sim.add_events(line_fault(net, 1, 2, 0.1, 0.12, "keep"), scenarios=[1])
     tr = sim.run(3.0)
-    assert np.all(np.isfinite(tr.omega))
-    assert verdict(sim, tr, 0)["verdict"] != "stable" and tr.omega[0, :, 2:].min() < 0.7
+    assert sim.status_text(0).startswith("stopped: rotor speed")     # flagged, not crashed
+    assert np.all(np.isfinite(tr.omega[1])) and np.all(np.isfinite(tr.omega[0, tr.t < sim.t_stop[0]]))
+    assert verdict(sim, tr, 0)["verdict"] != "stable" and np.nanmax(tr.omega[0, :, :2]) > 1.3
+    assert np.nanmax(tr.omega[1, :, :2]) < 1.1
     assert verdict(sim, tr, 1)["verdict"] == "stable"                          # 20 ms rides through

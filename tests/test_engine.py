@@ -128,6 +128,19 @@ def test_overspeed_is_flagged_not_returned_as_numbers(cases):
     assert np.all(np.isnan(tr.delta[1, k:])) and np.all(np.isfinite(tr.delta[0]))
 
 
+def test_a_disconnected_machine_running_up_does_not_stop_the_scenario(cases):
+    """Tripped at full load, a ship generator (H = 0.1 s) runs up past the speed guard on its
+    governor; it feeds nothing, so the rest of the ship (its side separated by the bus-tie,
+    as the ship's design intends) goes on being simulated."""
+    sim = Simulator(cases("aens"), batch=2, record="gens")
+    g = sim.system.gen_ids.index("G_P")
+    sim.add_events([GenSwitch("G_P", 0.1), LineSwitch("TIE", 0.1)], scenarios=[0])
+    tr = sim.run(2.0)
+    assert sim.status[0] == 0 and np.nanmax(tr.omega[0, :, g]) > 1 + sim.omega_limit
+    assert np.all(np.isfinite(tr.omega[0])) and abs(tr.omega[0, -1, 1 - g] - 1.0) < 0.1
+    assert np.nanmax(np.abs(tr.omega[1, :, :2] - 1.0)) < 1e-6            # undisturbed twin
+
+
 def test_bad_inputs_raise_clear_errors(cases):
     case = cases("ieee37_3mt")
     sim = Simulator(case)

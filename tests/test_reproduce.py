@@ -48,5 +48,7 @@ def test_aens_open_loop(tmp_path):
     res = json.loads((tmp_path / "summary.json").read_text())["results"]
     assert len(res) == 6 and (tmp_path / "speeds.png").stat().st_size > 0
     assert res[5]["verdict"] == "stable"                       # the 20 ms reference fault
-    tripped = res[1]                                           # near bus 1, line 1-2 opened
-    assert tripped["port_bus_v_end"] < 0.05 and tripped["starboard_bus_v_end"] > 0.9   # motor back-EMF decays
+    assert all(r["verdict"] != "stable" for r in res[:4])      # 100 ms: beyond the ship's CCT
+    sep = res[4]                 # port generator and bus-tie opened 20 ms into the fault near bus 1
+    assert sep["verdict"] == "stable" and sep["starboard_bus_v_end"] > 0.95
+    assert sep["port_bus_v_end"] < 0.05 and abs(sep["speed_end"]["G_S"] - 1.0) < 0.01

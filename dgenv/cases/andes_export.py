@@ -54,6 +54,22 @@ What the export does (checked against the ANDES 2.0.0 sources):
   machine on it, else ``system.mva``; not used by ANDES's equations).
 * Fault impedances of ``dgenv.validation.andes_run`` events are per unit on the system base, as
   ANDES's ``Fault.rf/xf``: no conversion either.
+* ``Motor3`` (``dgenv/sim/models/motor3.py``; ``docs/validation_motor.md``): ANDES 2.0.0's
+  ``Motor3`` has the same electrical and rotor equations but takes its load-torque coefficients
+  as they are, while ours replaces the PQ load named in ``pq`` and scales its torque at the
+  initial point. The export therefore computes the motor's operating point (dgenv's power flow
+  and ``motor3.init_states``) and writes: the Motor3 with ``Vn`` = bus ``Vn`` (ANDES converts
+  ``rs ... xm`` with ``(Vn^2/Sn)/(Vb^2/Sb)``, ours with ``Sb/Sn``: equal when the voltages are;
+  ``Hm`` is converted by ``Sn/Sb`` in both), and ``c1, c2, c3`` chosen so that ANDES's
+  ``tm = (c1 + c2 + c3) - (c2 + 2 c3) slip + c2 slip^2`` (on the *system* base: ANDES does not
+  convert the ``c``'s, and writes ``c2`` where the expansion has ``c3``) equals our scaled load
+  torque exactly; the PQ it replaces is not exported; the part of that load's reactive power
+  the motor does not draw becomes a ``Shunt`` ``"<motor idx>:q"`` (our constant-impedance
+  remainder). ``export_maps(case)["motors"]`` gives, per motor, these names and the motor's
+  steady state (``dgenv.validation.andes_run`` starts ANDES's power flow from it: from ANDES's
+  own guess, slip = 1 and zero currents, the Jacobian's sparsity changes after the first
+  iteration and KLU crashes or returns a wrong solution). A motor out of service is not
+  exported (warning).
 """
 from __future__ import annotations
 
@@ -61,6 +77,8 @@ import json
 import os
 import tempfile
 from typing import Any
+
+import numpy as np
 
 __all__ = ["to_andes", "write_andes", "export_maps", "as_dict", "ANDES_FIELDS",
            "DROPPED_MODELS", "load_weights"]
@@ -90,6 +108,8 @@ ANDES_FIELDS: dict[str, tuple[str, ...]] = {
                'A6', 'T1', 'T2', 'T3', 'T4', 'T5', 'T6', 'KS', 'LSMAX', 'LSMIN', 'VCU', 'VCL'),
     "GAST": ('idx', 'u', 'name', 'syn', 'Tn', 'wref0', 'R', 'VMAX', 'VMIN', 'KT', 'AT', 'T1', 'T2',
              'T3', 'Dt'),
+    "Motor3": ('idx', 'u', 'name', 'bus', 'Sn', 'Vn', 'fn', 'rs', 'xs', 'rr1', 'xr1', 'rr2', 'xr2',
+               'xm', 'Hm', 'c1', 'c2', 'c3', 'zb'),
 }
 
 # ANDES groups (idx must be unique within a group) and the reference fields into them.
@@ -172,7 +192,9 @@ def _idx_maps(case: dict) -> dict[str, dict]:
 
 def export_maps(case: dict) -> dict:
     """How ``to_andes`` names things: ``{"idx": {model: {our idx: ANDES idx}},
-    "line_end_shunts": {line idx: [Shunt idx, ...]}}`` (absent entries: unchanged / none)."""
+    "line_end_shunts": {line idx: [Shunt idx, ...]}, "motors": {motor idx: {"pq": replaced PQ,
+    "shunt": Shunt idx or None, "bus": bus, "init": {ANDES Motor3 variable: steady value}}}}``
+    (absent entries: unchanged / none)."""
     _, _, maps = _export(case, None)
     return maps
 
@@ -182,7 +204,40 @@ def as_dict(case) -> dict:
     return case.to_dict() if hasattr(case, "to_dict") else case
 
 
+def _motor_points(case) -> dict:
+    """Steady state of every in-service Motor3 as dgenv initialises it: ``{idx: {...}}`` with
+    the record (defaults filled), the replaced load, the bus voltage, the states and the
+    algebraic values ANDES's Motor3 has there, all on the system base."""
+    from dgenv.cases import load_case
+    from dgenv.sim import layout as L
+    from dgenv.sim.models import motor3
+    from dgenv.sim.powerflow import solve_power_flow
+
+    c = case if hasattr(case, "records") else load_case(case)
+    pf = solve_power_flow(c)
+    out = {}
+    for rec in c.records("Motor3"):
+        pq = c.find("PQ", rec["pq"])
+        v = complex(pf.v[pf.bus_ids.index(rec["bus"])])
+        row = motor3.machine_row(rec, c.mva)
+        x, q = motor3.init_states(row, rec, v, pq["p0"], rec["idx"])
+        s0, e1q, e1d = 1.0 - x[1], x[2], x[3]
+        rs, x1 = row[L.M_RA], row[L.M_XD2]
+        vdq = 1j * v
+        vd, vq = vdq.real, vdq.imag
+        id_, iq = np.linalg.solve([[rs, -x1], [x1, rs]], [vd - e1d, vq - e1q])
+        a, b, cc = row[L.M_TLA], row[L.M_TLB], row[L.M_TLC]
+        out[rec["idx"]] = dict(
+            rec=dict(rec), pq=pq, v=v, q_motor=float(q), q_rest=float(pq["q0"] - q),
+            tl=(float(a), float(b), float(cc)), slip=float(s0), e1d=float(e1d), e1q=float(e1q),
+            vd=float(vd), vq=float(vq), Id=float(id_), Iq=float(iq), te=float(e1d * id_ + e1q * iq),
+            tm=float(a + b * s0 + cc * s0 * s0), p=float(vd * id_ + vq * iq),
+            q=float(vq * id_ - vd * iq))
+    return out
+
+
 def _export(case: dict, load_model):
+    motors = _motor_points(case) if (as_dict(case).get("Motor3") or []) else {}
     case = as_dict(case)
     warnings: list[str] = []
     system = case.get("system") or {}
@@ -222,6 +277,8 @@ def _export(case: dict, load_model):
     rows += [{"section": "PQ", "key": k, "value": repr(v)} for k, v in weights.items()]
     out: dict[str, Any] = {"_config": rows}
     line_end_shunts: dict[Any, list] = {}
+    replaced = {m["pq"]["idx"]: idx for idx, m in motors.items()}
+    motor_maps: dict[Any, dict] = {}
 
     for model, records in _sections(case):
         if model in DROPPED_MODELS:
@@ -237,8 +294,21 @@ def _export(case: dict, load_model):
             continue
         fields = ANDES_FIELDS[model]
         out_recs = out.setdefault(model, [])
+        if model == "Motor3":
+            for rec in records:
+                if rec["idx"] not in motors:
+                    warnings.append(f"Motor3 {rec['idx']!r}: not in service, not exported")
+                    continue
+                out_recs.append(_motor_record(rec["idx"], motors[rec["idx"]], bus_vn, mva, freq,
+                                              out, motor_maps, warnings))
+            continue
         for rec in records:
             where = f"{model} {rec.get('idx')!r}"
+            if model == "PQ" and rec.get("idx") in replaced:
+                warnings.append(f"{where}: replaced by Motor3 {replaced[rec['idx']]!r}, not exported "
+                                "(the reactive power the motor does not draw: Shunt "
+                                f"'{replaced[rec['idx']]}:q')")
+                continue
             if model == "PQ" and any(rec.get(k, -1) >= 0 for k in OWN_SHARE_FIELDS):
                 warnings.append(f"{where}: its own ZIP shares are not exported (ANDES applies one PQ "
                                 "setting to every load)")
@@ -308,8 +378,41 @@ def _export(case: dict, load_model):
             out_recs.append(r)
     for m in [m for m, v in out.items() if m != "_config" and not v]:
         del out[m]
-    maps = {"idx": idx_maps, "line_end_shunts": line_end_shunts}
+    maps = {"idx": idx_maps, "line_end_shunts": line_end_shunts, "motors": motor_maps}
     return out, warnings, maps
+
+
+_MOTOR_INIT = ("slip", "e1d", "e1q", "vd", "vq", "Id", "Iq", "te", "tm", "p", "q")
+
+
+def _motor_record(idx, m: dict, bus_vn: dict, mva: float, freq: float, out: dict,
+                  motor_maps: dict, warnings: list) -> dict:
+    """ANDES Motor3 record of our motor ``idx`` (operating point ``m``); adds the Shunt of the
+    reactive-power remainder to ``out`` and the motor's entry to ``motor_maps``."""
+    rec = m["rec"]
+    bus = rec["bus"]
+    vn = bus_vn.get(bus, float(rec["Vn"]))
+    if float(rec["Vn"]) != vn:
+        warnings.append(f"Motor3 {idx!r}: Vn={rec['Vn']} differs from the bus Vn={vn}; exported "
+                        "with the bus Vn (dgenv converts the motor's impedances with Sn alone)")
+    a, b, c = m["tl"]
+    c2 = c                        # ANDES: tm = (c1 + c2 + c3) - (c2 + 2 c3) s + c2 s^2
+    c3 = -(b + c2) / 2.0
+    c1 = a - c2 - c3
+    r = {"idx": idx, "u": 1, "name": rec.get("name") or str(idx), "bus": bus, "Sn": float(rec["Sn"]),
+         "Vn": vn, "fn": float(rec["fn"])}
+    for k in ("rs", "xs", "rr1", "xr1", "xm", "Hm"):
+        r[k] = float(rec[k])
+    r.update(c1=float(c1), c2=float(c2), c3=float(c3))
+    shunt = None
+    if m["q_rest"] != 0.0:
+        shunt = f"{idx}:q"
+        out.setdefault("Shunt", []).append(
+            {"idx": shunt, "u": 1, "name": shunt, "bus": bus, "Sn": mva, "Vn": vn, "g": 0.0,
+             "b": -m["q_rest"] / abs(m["v"]) ** 2, "fn": freq})
+    motor_maps[idx] = {"pq": m["pq"]["idx"], "shunt": shunt, "bus": bus,
+                       "init": {k: m[k] for k in _MOTOR_INIT}}
+    return r
 
 
 def to_andes(case: dict, *, load_model=None) -> tuple[dict, list[str]]:

@@ -19,8 +19,31 @@ SIDE_LOADS = [(2, 10.0, 1.0), (3, 30.0, 10.0), (4, 10.0, 4.0)]
 SIDES = {"P": 0, "S": 10}                     # port buses 1-4, starboard buses 11-14
 TIE = dict(r_ohm=0.005, x_ohm=0.01)           # switchboard bus-tie (assumed)
 
-GEN = dict(Sn=0.06, Vn=V_LV, fn=FREQ, M=2 * 0.1028, D=0.0, ra=0.003, xl=0.08, xd=2.24, xq=1.02,
-           xd1=0.17, xq1=1.02, xd2=0.12, xq2=0.12, Td10=0.028, Tq10=0.5, Td20=0.007, Tq20=0.007)
+# Table F.2 as printed; its three time constants, labelled open-circuit (T'do, T''do, T''qo), are
+# read as the short-circuit constants T'd, T''d, T''q of a generator data sheet (see NOTES) and
+# converted to the open-circuit ones GENROU takes: T'do = T'd xd/x'd, T''do = T''d x'd/x''d,
+# T''qo = T''q x'q/x''q with x'q = xq (salient pole: no q-axis transient circuit).
+TABLE_F2 = dict(ra=0.003, xd=2.24, xq=1.02, xd1=0.17, xd2=0.12, xq2=0.13, T1=0.028, T2d=0.007, T2q=0.007,
+                H=0.1028)
+
+
+def generator_data(as_printed: bool = False) -> dict:
+    """GENROU data of one ship generator from Table F.2 (60 kVA base).
+
+    ``as_printed``: take Table F.2's time constants as open-circuit ones, as labelled; the
+    default reads them as short-circuit constants (the reasons are in ``NOTES``).
+    """
+    t = TABLE_F2
+    x2 = t["xd2"]                          # GENROU has one subtransient reactance: x''d
+    if as_printed:
+        td10, td20, tq20 = t["T1"], t["T2d"], t["T2q"]
+    else:
+        td10 = t["T1"] * t["xd"] / t["xd1"]
+        td20 = t["T2d"] * t["xd1"] / x2
+        tq20 = t["T2q"] * t["xq"] / x2
+    return dict(Sn=0.06, Vn=V_LV, fn=FREQ, M=2 * t["H"], D=0.0, ra=t["ra"], xl=0.08, xd=t["xd"], xq=t["xq"],
+                xd1=t["xd1"], xq1=t["xq"], xd2=x2, xq2=x2, Td10=round(td10, 6), Tq10=0.5,
+                Td20=round(td20, 6), Tq20=round(tq20, 6))
 SEXS = dict(TATB=1.0, TB=1.0, K=20.0, TE=0.05, EMIN=-3.0, EMAX=5.0)
 IEEEST = dict(MODE=1, A1=0.0, A2=0.0, A3=0.0, A4=0.0, A5=0.0, A6=0.0, T1=0.1, T2=0.02, T3=0.1,
               T4=0.02, T5=3.0, T6=3.0, KS=1.0, LSMAX=0.1, LSMIN=-0.1, VCU=999.0, VCL=-999.0)
@@ -47,8 +70,16 @@ NOTES = [
     "the table is followed.",
     "Generators: Table F.2 (60 kW, 400 V) as GENROU on a 60 kVA base: xd 2.24, xq 1.02, "
     "x'd 0.17, x''d = x''q = 0.12 (one X''; 0.13 printed for q), xl 0.08 (assumed), ra 0.003, "
-    "T'do 0.028 s, T''do = T''qo = 0.007 s as printed, H 0.1028 s; salient pole: xq1 = xq "
-    "(no q-axis transient circuit, so Tq10 has no effect).",
+    "H 0.1028 s; salient pole: xq1 = xq (no q-axis transient circuit, so Tq10 has no effect).",
+    "Table F.2's time constants (0.028, 0.007, 0.007 s, labelled T'do, T''do, T''qo) are read "
+    "as the short-circuit constants T'd, T''d, T''q of a generator data sheet and converted to "
+    "open-circuit ones: T'do = 0.028 * 2.24 / 0.17 = 0.369 s, T''do = 0.007 * 0.17 / 0.12 = "
+    "0.0099 s, T''qo = 0.007 * 1.02 / 0.12 = 0.0595 s. Reasons: an open-circuit field constant "
+    "of 0.028 s is 50-300 times below the 1.5-10 s range of synchronous machines (Kundur, "
+    "Table 4.3) and below the subtransient range of 0.01-0.05 s, while 0.028 s and 0.007 s are "
+    "typical short-circuit T'd and T''d of small generators' data sheets, which list those. "
+    "As printed, the q-axis short-circuit constant would be 0.8 ms. "
+    "`python -m dgenv.cases.build_aens --as-printed OUT.json` builds the literal reading.",
     "Exciter SEXS (K 20, TE 0.05 s, -3..5 pu, assumed), PSS IEEEST (placeholder lead-lags "
     "0.1/0.02 s, washout 3 s, KS 1), prime mover ROWEN (Rowen 1983 / Table C.1 values, 59 kW "
     "turbine) with Rowen's droop speed governor RGOV: the ship is an island, its frequency is held "
@@ -61,7 +92,9 @@ NOTES = [
 ]
 
 
-def build():
+def build(as_printed: bool = False):
+    """The case as a dict; ``as_printed`` selects the literal reading of Table F.2."""
+    gen = generator_data(as_printed)
     buses, lines, pq, motors = [], [], [], []
     for side, off in SIDES.items():
         for k in range(1, 5):
@@ -88,7 +121,7 @@ def build():
         "Bus": buses, "Line": lines, "PQ": pq,
         "Slack": [dict(idx="SG_P", bus=1, v0=1.0, a0=0.0)],
         "PV": [dict(idx="PV_S", bus=11, p0=0.5, v0=1.0)],
-        "GENROU": [dict(idx=g, bus=b, gen=sg, **GEN) for g, b, sg in gens],
+        "GENROU": [dict(idx=g, bus=b, gen=sg, **gen) for g, b, sg in gens],
         "SEXS": [dict(idx=f"SEXS_{g}", syn=g, **SEXS) for g, _, _ in gens],
         "IEEEST": [dict(idx=f"PSS_{g}", avr=f"SEXS_{g}", **IEEEST) for g, _, _ in gens],
         "ROWEN": [dict(idx=f"ROWEN_{g}", syn=g, **ROWEN) for g, _, _ in gens],
@@ -98,9 +131,17 @@ def build():
     return case
 
 
-def main():
-    path = DATA_DIR / "aens.json"
-    case = build()
+def main(argv=None):
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--as-printed", metavar="OUT.json", default=None,
+                    help="write the literal reading of Table F.2 (open-circuit time constants) here instead")
+    args = ap.parse_args(argv)
+    path = Path(args.as_printed) if args.as_printed else DATA_DIR / "aens.json"
+    case = build(as_printed=args.as_printed is not None)
+    if args.as_printed:
+        case["name"] = "aens_as_printed"
+        case["notes"] = case["notes"] + ["This file takes Table F.2's time constants as printed (open-circuit)."]
     text = "{\n" + ",\n".join(
         f"  {json.dumps(k)}: [\n" + ",\n".join("    " + json.dumps(v) for v in val) + "\n  ]" if isinstance(val, list)
         else f"  {json.dumps(k)}: {json.dumps(val)}" for k, val in case.items()) + "\n}\n"

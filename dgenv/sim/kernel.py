@@ -8,7 +8,9 @@ times: a step that contains one is split there. Scenarios run in parallel (``pra
 with its own parameters, network conditions and event schedule.
 
 Status codes per scenario: 0 running fine, 1 non-finite state (numerical divergence),
-2 a rotor speed left ``[1 - omega_limit, 1 + omega_limit]`` (outside the models' validity).
+2 the rotor speed of a connected machine left ``[1 - omega_limit, 1 + omega_limit]`` (outside
+the phasor models' validity). A disconnected machine feeds nothing into the network, so its
+speed (a unit running up on its governor after a breaker opening) does not stop the scenario.
 A stopped scenario is not integrated further; its later records are NaN.
 """
 
@@ -175,12 +177,12 @@ def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, o
 
 
 @jit
-def _status(x, mp, omega_limit):
+def _status(x, mp, gon, omega_limit):
     for g in range(x.shape[0]):
         for k in range(x.shape[1]):
             if not math.isfinite(x[g, k]):
                 return ST_NONFINITE
-        if mp[g, L.M_KIND] <= L.MACH_GENROU and abs(x[g, L.X_OMEGA] - 1.0) > omega_limit:
+        if mp[g, L.M_KIND] <= L.MACH_GENROU and gon[g] > 0.0 and abs(x[g, L.X_OMEGA] - 1.0) > omega_limit:
             return ST_OVERSPEED
     return ST_OK
 
@@ -263,7 +265,7 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
             d0 = om0[g] - 1.0
             d1 = x[g, L.X_OMEGA] - 1.0
             jacc[g] += 0.5 * h * (d0 * d0 + d1 * d1)
-        st = _status(x, mp, omega_limit)
+        st = _status(x, mp, gonpool[cur], omega_limit)
         if st != ST_OK:
             t_stop = t_end
     return cur, st, t_stop

@@ -59,6 +59,21 @@ exact but unphysical root at a bus without shunt):
 Topology for the checks: a sample stored at an event time holds the state before that event
 (ANDES stores a step, then applies the switches due at its time).
 
+Induction motors (``Motor3``; ``docs/validation_motor.md``): the export replaces the motor's
+PQ load by ANDES's ``Motor3`` plus a ``Shunt`` (see ``dgenv.cases.andes_export``). ANDES's own
+power-flow guess for a motor (slip 1, ``vd = vq = Iq = 0``) leaves seven Jacobian entries zero
+at the first Newton iteration; they become nonzero at the second, and ANDES 2.0.0 reuses the
+first symbolic factorisation: KLU (its default) then crashes with a segmentation fault or
+silently returns a wrong solution (UMFPACK raises and refactorises, SciPy refactorises every
+time). The runner therefore starts ANDES's power flow at the motor's dgenv steady state (all
+eleven Motor3 variables, set after ``PFlow.init``): every entry is nonzero from the start, and
+Newton converges to the same operating point with any solver (SPEC 7 check: the result is not
+taken on trust, the power flow must converge and match). Per motor idx the results add
+``<id>.slip``, ``<id>.omega_pu`` (``1 - slip``), ``<id>.delta_rad`` (0, as in dgenv),
+``<id>.vt_pu``, ``<id>.pe_pu`` (``-P``, generator convention as dgenv), ``<id>.p_pu``,
+``<id>.q_pu`` (consumed), ``<id>.te_pu``, ``<id>.e1d``, ``<id>.e1q``; the current-mismatch check
+counts the motor's current (from ``Id``, ``Iq``) as a load current.
+
 Not checks: a loss of synchronism (rotor-angle spread above 180 degrees) and an island without
 a source are reported in ``warnings`` but do not make the run suspect.
 """
@@ -142,7 +157,31 @@ def _load(case: dict, load_model, tmpdir: str):
     return ss, warnings, maps
 
 
-def _pf(ss, warnings):
+def _motor_start(ss, maps):
+    """Make ``PFlow.init`` start every exported motor at its dgenv steady state (see the module
+    docstring: ANDES's own guess breaks KLU)."""
+    motors = (maps or {}).get("motors") or {}
+    if not motors:
+        return
+    init0 = ss.PFlow.init
+    M = ss.Motor3
+
+    def init():
+        init0()
+        for idx, m in motors.items():
+            uid = M.idx2uid(idx)
+            for name, val in m["init"].items():
+                var = getattr(M, name)
+                arr = ss.dae.x if var.v_code == "x" else ss.dae.y
+                arr[var.a[uid]] = val
+        ss.vars_to_models()
+        return ss.dae.xy
+
+    ss.PFlow.init = init
+
+
+def _pf(ss, warnings, maps=None):
+    _motor_start(ss, maps)
     ss.PFlow.run()
     if not ss.PFlow.converged:
         raise RuntimeError("ANDES power flow did not converge" +
@@ -157,10 +196,10 @@ def run_andes_pflow(case, *, load_model="z") -> dict:
     "warnings": [...]}``. Raises ``RuntimeError`` when it does not converge."""
     case = as_dict(case)
     with tempfile.TemporaryDirectory(prefix="dgenv_andes_") as tmp, _quiet_andes() as cap:
-        ss, warnings, _ = _load(case, load_model, tmp)
+        ss, warnings, maps = _load(case, load_model, tmp)
         ss.setup()
         try:
-            v, a = _pf(ss, warnings + cap.messages)
+            v, a = _pf(ss, warnings + cap.messages, maps)
         finally:
             warnings = warnings + [f"ANDES: {m}" for m in cap.messages]
         return {"v": v, "a": a, "iterations": int(ss.PFlow.niter), "warnings": warnings}
@@ -234,9 +273,14 @@ def _plan(case: dict, maps: dict, faults, toggles, times, deenergize: bool) -> l
                 src[b2u[rec["bus"]]] = True
     lines = {rec["idx"]: (b2u[rec["bus1"]], b2u[rec["bus2"]], int(rec.get("u", 1)))
              for rec in case.get("Line") or []}
-    pqs = {rec["idx"]: (b2u[rec["bus"]], int(rec.get("u", 1))) for rec in case.get("PQ") or []}
+    motors = maps.get("motors") or {}
+    replaced = {m["pq"] for m in motors.values()}
+    pqs = {rec["idx"]: (b2u[rec["bus"]], int(rec.get("u", 1))) for rec in case.get("PQ") or []
+           if rec["idx"] not in replaced}
     shunts = {rec["idx"]: (b2u[rec["bus"]], int(rec.get("u", 1)), None)
               for rec in case.get("Shunt") or []}
+    shunts.update({m["shunt"]: (b2u[m["bus"]], 1, None) for m in motors.values() if m["shunt"]})
+    mots = {idx: b2u[m["bus"]] for idx, m in motors.items()}
     for ln, names in maps["line_end_shunts"].items():
         rec = next(r for r in case["Line"] if r["idx"] == ln)
         for name in names:
@@ -257,10 +301,11 @@ def _plan(case: dict, maps: dict, faults, toggles, times, deenergize: bool) -> l
         pq_on = {k: int(u and not off[b]) for k, (b, u) in pqs.items()}
         sh_on = {k: int((user[ln] if ln is not None else u) and not off[b])
                  for k, (b, u, ln) in shunts.items()}
+        mo_on = {k: int(not off[b]) for k, b in mots.items()}
         act = [k for k, f in enumerate(faults)
                if f["t_on"] <= t_mid and (f["t_off"] is None or f["t_off"] > t_mid)]
         cleared = any(f["t_off"] is not None and f["t_off"] <= t_mid for f in faults)
-        out.append(dict(line_on=line_on, pq_on=pq_on, sh_on=sh_on, live=live, comp=comp,
+        out.append(dict(line_on=line_on, pq_on=pq_on, sh_on=sh_on, mo_on=mo_on, live=live, comp=comp,
                         src=src, faults=act, after_clear=cleared,
                         dead=[buses[k] for k in np.where(~live)[0]]))
     return out
@@ -330,7 +375,8 @@ def run_andes(case, events: list[dict], t_end: float, tstep: float | None, *,
         n_tg = 0
         for s in range(1, len(plan)):
             prev, cur, t_s = plan[s - 1], plan[s], times[s - 1]
-            for model, key in (("Line", "line_on"), ("PQ", "pq_on"), ("Shunt", "sh_on")):
+            for model, key in (("Line", "line_on"), ("PQ", "pq_on"), ("Shunt", "sh_on"),
+                               ("Motor3", "mo_on")):
                 for dev, on in cur[key].items():
                     if on != prev[key][dev]:
                         ss.add("Toggle", {"idx": f"dgenv_toggle_{n_tg}", "model": model,
@@ -343,7 +389,7 @@ def run_andes(case, events: list[dict], t_end: float, tstep: float | None, *,
         ss.setup()
         if fault_restore == "all" and ss.Fault.n:
             _full_fault_restore(ss.Fault)
-        pf_v, pf_a = _pf(ss, warnings + cap.messages)
+        pf_v, pf_a = _pf(ss, warnings + cap.messages, maps)
 
         ss.TDS.config.tf = float(t_end)
         if tstep is not None:
@@ -397,6 +443,25 @@ def _collect(case, ss, maps, faults, plan, times, t_end, v_pin, atol, rtol, deen
             out[f"{rec['idx']}.pe_pu"] = Y[:, syn.Pe.a[uid]]
             if rec.get("u", 1):
                 deltas.append(out[f"{rec['idx']}.delta_rad"])
+    motors = maps.get("motors") or {}
+    M = getattr(ss, "Motor3", None)
+    mot_rows = []                      # (idx, bus, consumed current) per motor
+    for idx, m in motors.items():
+        uid = M.idx2uid(idx)
+        slip = X[:, M.slip.a[uid]]
+        p, q = Y[:, M.p.a[uid]], Y[:, M.q.a[uid]]
+        out[f"{idx}.slip"] = slip
+        out[f"{idx}.omega_pu"] = 1.0 - slip
+        out[f"{idx}.delta_rad"] = np.zeros_like(slip)
+        out[f"{idx}.vt_pu"] = Y[:, M.v.a[uid]]
+        out[f"{idx}.pe_pu"] = -p
+        out[f"{idx}.p_pu"] = p
+        out[f"{idx}.q_pu"] = q
+        out[f"{idx}.te_pu"] = Y[:, M.te.a[uid]]
+        out[f"{idx}.e1d"] = X[:, M.e1d.a[uid]]
+        out[f"{idx}.e1q"] = X[:, M.e1q.a[uid]]
+        # consumed current in the network frame: vd + j vq = j V, so I = -j (Id + j Iq)
+        mot_rows.append((idx, m["bus"], -1j * (Y[:, M.Id.a[uid]] + 1j * Y[:, M.Iq.a[uid]])))
     bus_idx = list(ss.Bus.idx.v)
     assert bus_idx == [rec["idx"] for rec in case["Bus"]]
     Vm = Y[:, ss.Bus.v.a].copy()
@@ -480,6 +545,9 @@ def _collect(case, ss, maps, faults, plan, times, t_end, v_pin, atol, rtol, deen
                                     * safe / np.abs(safe), 0)
             Iload[:, p] += np.where(big, (cfg.p2p * PQ.Ppf.v[k] - 1j * cfg.q2q * PQ.Qpf.v[k])
                                     / np.conj(safe), 0)
+        for idx, mb, cur in mot_rows:
+            if st["mo_on"].get(idx, 1):
+                Iload[:, b2u[mb]] += cur[rows]
         I = Vs @ Ymat.T + Iload
         scale = np.abs(Vs) @ Yabs.T
         check = ~src                      # buses without a source
