@@ -19,7 +19,7 @@ def test_simulate_writes_csv_and_plot(tmp_path, capsys):
     header = rows[0]
     assert header[0] == "t"
     for gid in ("MT1", "MT2", "MT3"):
-        for q in ("delta_deg", "omega_pu", "vt_pu", "pe_pu"):
+        for q in ("delta_deg", "omega_pu", "vt_pu", "pe_pu", "qe_pu"):
             assert f"{gid}.{q}" in header
     assert "bus8.v_pu" in header and "bus799.v_pu" in header
     assert len(rows) == 1 + 301

@@ -197,3 +197,16 @@ def test_numerical_divergence_is_flagged_per_scenario(cases):
     assert "non-finite" in sim.status_text(1)
     assert np.all(np.isnan(tr.delta[1, 2:])) and np.all(np.isfinite(tr.delta[[0, 2]]))
     np.testing.assert_array_equal(tr.delta[0], tr.delta[2])
+
+
+def test_reactive_power_record_matches_the_power_flow(cases):
+    """At rest the recorded P and Q of each machine equal the power-flow generation it replaces."""
+    case = cases("wscc9")
+    sim = Simulator(case, record="gens")
+    tr = sim.run(0.1)
+    gen_of = {r["idx"]: r["gen"] for r in case.records("GENROU")}
+    for g, gid in enumerate(sim.system.gen_ids):
+        s0 = sim.system.pf.gen_s[gen_of[gid]]
+        assert tr.pe[0, -1, g] == pytest.approx(s0.real, abs=1e-6)
+        assert tr.qe[0, -1, g] == pytest.approx(s0.imag, abs=1e-6)
+    assert np.abs(tr.qe[0, 0]).max() > 0.01          # not trivially zero

@@ -295,16 +295,16 @@ class Simulator:
         nrec = nsteps // self.record_every if self.record != "none" else 0
         ng, nb_ = self.system.ng, self.system.net.nb
         rd = np.full((self.batch, nrec, ng), np.nan)
-        ro, rv, rp = rd.copy(), rd.copy(), rd.copy()
+        ro, rv, rp, rq = rd.copy(), rd.copy(), rd.copy(), rd.copy()
         rb = np.full((self.batch, nrec, nb_ if self.record == "all" else 0), np.nan, dtype=np.complex128)
         sys_ = self.system
         run_batch(self.x, step0, self.dt, nsteps, self.record_every, self.mach, self.exc, self.pss, self.gov,
                   self._cur, sw_t, sw_s, nsw, zp, vcp, zop, vcop, gonp, zsp,
                   sys_.zip_si, sys_.zip_sp, sys_.zip_vmin,
-                  self.omega_limit, rd, ro, rv, rp, rb, self.j_speed, self.status, self.t_stop)
+                  self.omega_limit, rd, ro, rv, rp, rq, rb, self.j_speed, self.status, self.t_stop)
         self._step = step0 + nsteps
         times = (step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt
-        chunk = Trajectory(sys_, times, rd, ro, rv, rp, rb if self.record == "all" else None)
+        chunk = Trajectory(sys_, times, rd, ro, rv, rp, rq, rb if self.record == "all" else None)
         if self.record != "none":
             self._chunks.append(chunk)
         return chunk
@@ -326,13 +326,13 @@ class Simulator:
         sys_ = self.system
         zp, vcp, zop, vcop, gonp, zsp = self._stack()
         rd = np.zeros((self.batch, 1, sys_.ng))
-        ro, rv, rp = rd.copy(), rd.copy(), rd.copy()
+        ro, rv, rp, rq = rd.copy(), rd.copy(), rd.copy(), rd.copy()
         rb = np.zeros((self.batch, 1, sys_.net.nb if self.record == "all" else 0), dtype=np.complex128)
         for b in range(self.batch):
             c = self._cur[b]
             record_point(self.x[b], self.mach[b], self.exc[b], self.pss[b], self.gov[b], zp[c], vcp[c], gonp[c],
-                         sys_.zip_si, sys_.zip_sp, zsp[c], sys_.zip_vmin, zop[c], vcop[c], rd[b], ro[b], rv[b], rp[b], rb[b])
-        self._chunks.append(Trajectory(sys_, np.array([self.t]), rd, ro, rv, rp,
+                         sys_.zip_si, sys_.zip_sp, zsp[c], sys_.zip_vmin, zop[c], vcop[c], rd[b], ro[b], rv[b], rp[b], rq[b], rb[b])
+        self._chunks.append(Trajectory(sys_, np.array([self.t]), rd, ro, rv, rp, rq,
                                        rb if self.record == "all" else None))
 
     # ---------------- diagnostics ----------------

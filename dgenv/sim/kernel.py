@@ -57,7 +57,7 @@ def _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin):
 
 @jit
 def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, out):
-    """State derivatives ``dx`` of one scenario. ``out[g] = (vt, pe, omega)`` for recording.
+    """State derivatives ``dx`` of one scenario. ``out[g] = (vt, pe, omega, qe)`` for recording.
 
     ``v`` and ``iinj`` hold ``ng + nz`` network entries followed by ``ng`` scratch slots
     (machine EMFs and frame rotations).
@@ -96,11 +96,13 @@ def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v
         id_, iq = idq.real, idq.imag
         te = (vdq.imag + ra * iq) * iq + (vdq.real + ra * id_) * id_
         vt = abs(vg)
-        pe = (vg * ig.conjugate()).real
+        sg = vg * ig.conjugate()
+        pe = sg.real
         omega = x[g, L.X_OMEGA]
         out[g, 0] = vt
         out[g, 1] = pe
         out[g, 2] = omega
+        out[g, 3] = sg.imag
         if mp[g, L.M_KIND] == L.MACH_MOTOR3:
             motor3.derivatives(x, dx, g, mp, id_, iq)
             for k in range(L.X_EXC, L.NSTATE):
@@ -188,13 +190,14 @@ def _status(x, mp, gon, omega_limit):
 
 
 @jit
-def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_vbus):
+def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
     """Record row ``r`` from an evaluation at ``x`` (its ``iinj`` and ``out``)."""
     for g in range(x.shape[0]):
         rec_delta[r, g] = x[g, L.X_DELTA]
         rec_omega[r, g] = out[g, 2]
         rec_vt[r, g] = out[g, 0]
         rec_pe[r, g] = out[g, 1]
+        rec_qe[r, g] = out[g, 3]
     nbus = rec_vbus.shape[1]
     ninj = zo.shape[1]
     for i in range(nbus):
@@ -207,7 +210,7 @@ def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_
 @jit
 def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
              zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
-             rec_delta, rec_omega, rec_vt, rec_pe, rec_vbus, jacc, status):
+             rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status):
     """Integrate one scenario over ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
 
     The first RK4 stage of each step is the evaluation at the step's start; records at a
@@ -218,7 +221,7 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
     ninj = zpool.shape[1]
     iinj = np.zeros(ninj + ng, dtype=np.complex128)
     v = np.zeros(ninj + ng, dtype=np.complex128)
-    out = np.zeros((ng, 3))
+    out = np.zeros((ng, 4))
     om0 = np.empty(ng)
     p = 0
     st = status
@@ -237,13 +240,14 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
                 rec_omega[r, :] = np.nan
                 rec_vt[r, :] = np.nan
                 rec_pe[r, :] = np.nan
+                rec_qe[r, :] = np.nan
                 rec_vbus[r, :] = np.nan
                 r += 1
             continue
         _evaluate(x, mp, ep, pp, gp, zpool[cur], vcpool[cur], gonpool[cur], zsi, zsp, zspool[cur], vmin,
                   w[0], iinj, v, out)
         if due:
-            _record(r, x, zopool[cur], vcopool[cur], iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_vbus)
+            _record(r, x, zopool[cur], vcopool[cur], iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)
             r += 1
         if k == nsteps:
             break
@@ -274,13 +278,13 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
 @jit(parallel=True)
 def run_batch(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
               zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
-              rec_delta, rec_omega, rec_vt, rec_pe, rec_vbus, jacc, status, t_stop):
+              rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop):
     """Advance every scenario ``b`` of the batch by ``nsteps`` steps of ``h`` from ``step0*h``."""
     nbatch = x.shape[0]
     for b in nb.prange(nbatch):
         c, s, ts = _run_one(x[b], step0, h, nsteps, rec_every, mp[b], ep[b], pp[b], gp[b], cur[b],
                             sw_t[b], sw_s[b], nsw[b], zpool, vcpool, zopool, vcopool, gonpool, zspool,
-                            zsi, zsp, vmin, omega_limit, rec_delta[b], rec_omega[b], rec_vt[b], rec_pe[b],
+                            zsi, zsp, vmin, omega_limit, rec_delta[b], rec_omega[b], rec_vt[b], rec_pe[b], rec_qe[b],
                             rec_vbus[b], jacc[b], status[b])
         cur[b] = c
         if status[b] == ST_OK and s != ST_OK:
@@ -295,19 +299,19 @@ def derivatives_at(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin):
     ninj = z.shape[0]
     iinj = np.zeros(ninj + x.shape[0], dtype=np.complex128)
     v = np.zeros(ninj + x.shape[0], dtype=np.complex128)
-    out = np.zeros((x.shape[0], 3))
+    out = np.zeros((x.shape[0], 4))
     _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, out)
     return dx
 
 
 @jit
 def record_point(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, zo, vco,
-                 rec_delta, rec_omega, rec_vt, rec_pe, rec_vbus):
+                 rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
     """Record row 0 of the given arrays for one scenario at its present state."""
     ng = x.shape[0]
     dx = np.empty_like(x)
     iinj = np.zeros(z.shape[0] + ng, dtype=np.complex128)
     v = np.zeros(z.shape[0] + ng, dtype=np.complex128)
-    out = np.zeros((ng, 3))
+    out = np.zeros((ng, 4))
     _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, out)
-    _record(0, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_vbus)
+    _record(0, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)

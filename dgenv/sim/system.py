@@ -208,7 +208,7 @@ class DynamicSystem:
         from .kernel import record_point
 
         z, vc, zo, vco, gon, zscale = self.reduce(self.initial_condition())
-        rec = [np.zeros((1, self.ng)) for _ in range(4)]
+        rec = [np.zeros((1, self.ng)) for _ in range(5)]
         record_point(self.x0, self.mach, self.exc, self.pss, self.gov, z, vc, gon,
                      self.zip_si, self.zip_sp, zscale,
                      self.zip_vmin, zo, vco, *rec, np.zeros((1, 0), dtype=np.complex128))

@@ -1,10 +1,11 @@
 """Recorded trajectories of a batch: machine angles, speeds, terminal voltages, powers, bus voltages.
 
 Arrays have shape ``(batch, n_times, n_machines)`` (``vphasor``, ``vbus``: ``(batch, n_times,
-n_buses)``). Angles are in radians in the network (synchronous) frame; powers per unit on the
-system base. ``vphasor`` holds the complex bus voltages, ``vbus`` their magnitudes.
+n_buses)``). Angles are in radians in the network (synchronous) frame; powers (``pe`` real,
+``qe`` reactive, both delivered into the network at the machine's terminal; a motor's are
+negative) per unit on the system base. ``vphasor`` holds the complex bus voltages, ``vbus`` their magnitudes.
 ``to_csv`` writes one scenario with the columns ``t``, ``<gen>.delta_deg``, ``<gen>.omega_pu``,
-``<gen>.vt_pu``, ``<gen>.pe_pu`` and ``bus<N>.v_pu``; the file is written atomically.
+``<gen>.vt_pu``, ``<gen>.pe_pu``, ``<gen>.qe_pu`` and ``bus<N>.v_pu``; the file is written atomically.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ class Trajectory:
     omega: np.ndarray
     vt: np.ndarray
     pe: np.ndarray
+    qe: np.ndarray
     vphasor: Optional[np.ndarray] = None
 
     @property
@@ -39,7 +41,7 @@ class Trajectory:
         vb = None if chunks[0].vphasor is None else np.concatenate([c.vphasor for c in chunks], axis=1)
         return Trajectory(chunks[0].system, np.concatenate([c.t for c in chunks]),
                           *(np.concatenate([getattr(c, k) for c in chunks], axis=1)
-                            for k in ("delta", "omega", "vt", "pe")), vphasor=vb)
+                            for k in ("delta", "omega", "vt", "pe", "qe")), vphasor=vb)
 
     @property
     def gen_ids(self):
@@ -81,6 +83,7 @@ class Trajectory:
             cols[f"{gid}.omega_pu"] = self.omega[scenario, :, g]
             cols[f"{gid}.vt_pu"] = self.vt[scenario, :, g]
             cols[f"{gid}.pe_pu"] = self.pe[scenario, :, g]
+            cols[f"{gid}.qe_pu"] = self.qe[scenario, :, g]
         if self.vphasor is not None:
             vb = self.vbus
             for i, bid in enumerate(self.bus_ids):
