@@ -1,5 +1,5 @@
-"""Command line: ``dgenv simulate``, ``dgenv case show|export|list``, ``dgenv cct``, ``dgenv reproduce``,
-``dgenv bench``."""
+"""Command line: ``dgenv simulate``, ``dgenv case show|export|list``, ``dgenv cct``, ``dgenv design``,
+``dgenv reproduce``, ``dgenv bench``."""
 
 from __future__ import annotations
 
@@ -64,6 +64,13 @@ def cmd_simulate(args) -> int:
         raise ValueError(f"times must satisfy 0 <= --t-fault ({args.t_fault}) < --t-clear ({args.t_clear}) "
                          f"< --t-end ({args.t_end})")
     sim = Simulator(case, dt=args.dt)
+    if args.design:
+        from .baselines.gpso import apply_settings, load_design
+
+        design = load_design(args.design)
+        if design["case"].split("@")[0] != case.name.split("@")[0]:
+            raise ValueError(f"--design {args.design}: designed for case {design['case']}, not {case.name}")
+        apply_settings(sim, design["settings"])
     events = build_fault_events(sim.system.net, args.fault, args.t_fault, args.t_clear, args.clear_mode,
                                 args.fault_r, args.fault_x, args.code)
     sim.add_events(events)
@@ -191,6 +198,7 @@ def main(argv=None) -> int:
     p.add_argument("--dt", type=float, default=None, help="integration step, s (default: chosen from the models)")
     p.add_argument("--out", required=True, help="CSV file to write")
     p.add_argument("--plot", help="PNG file to write")
+    p.add_argument("--design", help="design JSON (dgenv design) whose controller settings are applied")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("case", help="inspect or export shipped cases")
@@ -212,6 +220,10 @@ def main(argv=None) -> int:
     p.add_argument("--max-clear", type=float, default=1.0, help="longest clearing time tried, s")
     p.add_argument("--t-end", type=float, default=3.0, help="simulated time after the fault, s")
     p.set_defaults(func=cmd_cct)
+
+    from .baselines.design_cli import add_cli as add_design_cli
+
+    add_design_cli(sub, _parse_fault)
 
     p = sub.add_parser("reproduce", help="reproduce a study of the dissertation (report, CSV, figures)")
     p.add_argument("name", help="study name, e.g. section-4.2")

@@ -9,6 +9,8 @@
   the bracket where the verdict changes.
 - Speed-deviation index of dissertation eq. 4.7: ``J_LCA,i = integral (omega_i - 1)^2 dt``,
   accumulated by the engine as ``Simulator.j_speed``.
+- :func:`performance_index`: the dissertation's performance indices (SPEC 4) from recorded
+  trajectories, per scenario: eq. 3.10, eq. 4.1, eq. 4.7 and eq. 5.1 (see :data:`INDICES`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,63 @@ def max_angle_separation(traj, scenario: int = 0, gens=None) -> float:
         return 0.0
     d = d[np.all(np.isfinite(d), axis=1)]
     return float(np.degrees((d.max(axis=1) - d.min(axis=1)).max())) if len(d) else float("nan")
+
+
+INDICES = {
+    "eq3.10": "sum_i integral(alpha*dw_i^2 + beta*dd_i^2) dt: speed and angle deviations (section 3.4.5)",
+    "eq4.1": "sum_i integral(dw_i^2) dt: speed deviations of the DGs (chapter 4 GPSO designs)",
+    "eq4.7": "integral(dw_i^2) dt per agent (J_LCA,i), summed over the chosen machines",
+    "eq5.1": "sum_i integral(alpha*|dw_i| + beta*|dd_i|) dt: speed and angle deviations (chapter 5; "
+             "the printed equation is garbled, read as absolute deviations with the eq. 3.10 weights)",
+}
+
+
+def angle_deviation(traj, reference="auto") -> np.ndarray:
+    """Rotor-angle deviations from the initial angles, rad, shape ``(B, T, ng)``.
+
+    ``reference``: ``"frame"`` (the network frame: the infinite bus where there is one),
+    ``"coi"`` (inertia-weighted centre of angle of the synchronous machines), a machine id
+    (its angle is subtracted), or ``"auto"`` (``frame`` with an infinite bus, else ``coi``).
+    """
+    system = traj.system
+    d = traj.delta
+    if reference == "auto":
+        reference = "frame" if len(system.infinite_bus) else "coi"
+    if reference == "coi":
+        sync = system.sync_slots
+        m = system.mach[sync, 0]
+        ref = (d[:, :, sync] * m).sum(axis=2, keepdims=True) / m.sum()
+    elif reference == "frame":
+        ref = 0.0
+    else:
+        ref = d[:, :, [traj.gen(reference)]]
+    rel = d - ref
+    return rel - rel[:, :1]
+
+
+def performance_index(traj, index: str = "eq4.1", gens=None, alpha: float = 1.0, beta: float = 1.0,
+                      reference="auto", t_from: float = 0.0) -> np.ndarray:
+    """Performance index of every scenario of ``traj`` (shape ``(B,)``), trapezoidal in time.
+
+    ``gens``: machine ids included (default: every synchronous machine); ``alpha``, ``beta``:
+    weights on speed (pu) and angle (rad) deviations for eq. 3.10 / 5.1; ``t_from``: integrate
+    from this time (s). A scenario stopped early (NaN records) gets ``inf``.
+    """
+    if index not in INDICES:
+        raise ValueError(f"index: must be one of {sorted(INDICES)}, got {index!r}")
+    system = traj.system
+    cols = system.sync_slots if gens is None else [traj.gen(g) for g in gens]
+    keep = traj.t >= t_from - 1e-12
+    t = traj.t[keep]
+    dw = traj.omega[:, keep][:, :, cols] - 1.0
+    if index in ("eq4.1", "eq4.7"):
+        f = dw ** 2
+    else:
+        dd = angle_deviation(traj, reference)[:, keep][:, :, cols]
+        f = alpha * dw ** 2 + beta * dd ** 2 if index == "eq3.10" else alpha * np.abs(dw) + beta * np.abs(dd)
+    g = f.sum(axis=2)
+    j = 0.5 * ((g[:, 1:] + g[:, :-1]) * np.diff(t)).sum(axis=1)
+    return np.where(np.isfinite(j), j, np.inf)
 
 
 def is_synchronous(traj, sim, scenario: int = 0, limit_deg: float = 180.0, gens=None) -> bool:

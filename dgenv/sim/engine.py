@@ -28,12 +28,13 @@ from typing import Iterable
 import numpy as np
 
 from . import layout as L
-from .kernel import ST_NONFINITE, ST_OK, ST_OVERSPEED, derivatives_at, record_point, run_batch
+from .kernel import ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, derivatives_at, record_point, run_batch
 from .system import DynamicSystem
 from .trajectory import Trajectory
 
 STATUS_TEXT = {ST_OK: "ok", ST_NONFINITE: "diverged (non-finite state)",
-               ST_OVERSPEED: "stopped: rotor speed outside the model's range"}
+               ST_OVERSPEED: "stopped: rotor speed outside the model's range",
+               ST_GUIDED: "stopped: guided constraint violated"}
 RECORD_MODES = ("all", "gens", "none")
 STEP_CANDIDATES = (0.005, 0.004, 0.0025, 0.002, 0.001, 0.0005)
 

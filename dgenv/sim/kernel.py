@@ -9,7 +9,8 @@ with its own parameters, network conditions and event schedule.
 
 Status codes per scenario: 0 running fine, 1 non-finite state (numerical divergence),
 2 the rotor speed of a connected machine left ``[1 - omega_limit, 1 + omega_limit]`` (outside
-the phasor models' validity). A disconnected machine feeds nothing into the network, so its
+the phasor models' validity), 3 stopped from outside (a GPSO guided-constraint violation,
+``dgenv.baselines.gpso``). A disconnected machine feeds nothing into the network, so its
 speed (a unit running up on its governor after a breaker opening) does not stop the scenario.
 A stopped scenario is not integrated further; its later records are NaN.
 """
@@ -24,7 +25,7 @@ from .jit import jit
 from .models import exst1, gast, genrou, ieeest, lfpi, motor3, rgov, rowen, sexs, sofc
 from .models.loads import zip_injection
 
-ST_OK, ST_NONFINITE, ST_OVERSPEED = 0, 1, 2
+ST_OK, ST_NONFINITE, ST_OVERSPEED, ST_GUIDED = 0, 1, 2, 3
 _EPS_T = 1e-9
 
 

@@ -1,0 +1,120 @@
+"""GPSO: batched particle scoring, guided constraints, designs that beat the case's settings."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dgenv.baselines.gpso import (Envelope, GPSOProblem, GuidedConstraints, LFPIDesign, PSSDesign, apply_settings,
+                                  design, load_design)
+from dgenv.cli import main
+from dgenv.metrics import performance_index
+from dgenv.scenarios import Scenario, fault, system_for
+from dgenv.sim.engine import Simulator
+from dgenv.sim.models.ieeest import from_ks_gamma_sigma
+
+GENS = ("MT1", "MT2", "MT3")
+
+
+def scn(a, b, t_clear, mode="keep", sid="s"):
+    return Scenario(sid, "ieee37_3mt", (fault(a, b, 0.1, t_clear, mode),))
+
+
+def test_batched_scores_equal_independent_runs():
+    """Particle k's parameters reach scenarios k*nd + j, and J is the index of that run."""
+    s1, s2 = scn(4, 5, 0.22, sid="a"), scn(12, 26, 0.2, sid="b")
+    prob = GPSOProblem([s1, s2], [PSSDesign(g, form="3") for g in GENS], index="eq4.1")
+    X = np.array([[2.0, 3.0, 6.0] * 3, [0.5, 1.5, 9.0] * 3])
+    ev = prob.evaluate(X)
+    assert ev.feasible.all()
+    for k in range(2):
+        total = 0.0
+        for s in (s1, s2):
+            sim = Simulator(system_for("ieee37_3mt"), record="gens", dt=prob.dt)
+            for g in GENS:
+                for f, v in from_ks_gamma_sigma(*X[k, :3]).items():
+                    sim.set_param("IEEEST", f"PSS_{g}", f, v)
+            sim.add_events(s.sim_events(sim.system.net))
+            total += performance_index(sim.run(5.0), "eq4.1", gens=GENS)[0]
+        assert ev.J[k] == pytest.approx(total, rel=1e-9)
+    assert ev.J[0] != pytest.approx(ev.J[1], rel=1e-6)          # the parameters matter
+
+
+def test_a_violation_stops_the_particle_early_and_names_the_constraint():
+    tight = GuidedConstraints(speed=Envelope((0.0,), (-0.005,), (0.005,)), voltage=None, angle_deg=None, pe_pu=None)
+    prob = GPSOProblem(scn(4, 5, 0.25), [PSSDesign("MT1", form="3")], constraints=tight)
+    sim_ev = prob.evaluate(np.array([[1.0, 3.0, 6.0]]))
+    assert not sim_ev.feasible[0] and sim_ev.J[0] == np.inf and sim_ev.violation[0] == "speed"
+    assert 0.1 < sim_ev.t_violation[0] < 0.5                    # during or just after the 150 ms fault
+    loose = GPSOProblem(scn(4, 5, 0.25), [PSSDesign("MT1", form="3")])
+    assert loose.evaluate(np.array([[1.0, 3.0, 6.0]])).feasible[0]
+
+
+def test_infeasible_particles_never_win_and_pss_forms_map_as_documented():
+    d = PSSDesign("MT1", form="3")
+    f = d.fields(np.array([[2.0, 4.0, 5.0]]))
+    ref = from_ks_gamma_sigma(2.0, 4.0, 5.0)
+    for k in ("KS", "T1", "T2", "T3", "T4"):
+        assert f[k][0] == pytest.approx(ref[k])
+    six = PSSDesign("MT1", form="6").fields(np.array([[1.0, 0.3, 0.05, 0.2, 0.04, 7.0]]))
+    assert six["T5"][0] == six["T6"][0] == 7.0 and "TW" not in six
+    assert LFPIDesign("MT1").fields(np.array([[0.01, 0.3]]))["kw"][0] == pytest.approx(300.0)
+
+
+def test_design_beats_the_case_settings_and_survives_dgenv_simulate(tmp_path):
+    """A disturbance the issue does not name: a 180 ms fault at bus 9 on line 9-10, line kept."""
+    s = Scenario("x", "ieee37_3mt", (fault(9, 10, 0.1, 0.28, "keep"),))
+    prob = GPSOProblem(s, [PSSDesign(g, form="3") for g in GENS])
+    res = design(prob, n_particles=16, max_iter=8, stall_iter=4, seed=3)
+    assert res.feasible and res.baseline["feasible"]
+    assert res.J < res.baseline["J"]
+    assert res.constraints["best_violation"] == ""
+    path = tmp_path / "design.json"
+    res.save(path)
+    d = load_design(path)
+    assert d["schema_version"] == 1 and set(d["settings"]["IEEEST"]) == {f"PSS_{g}" for g in GENS}
+    out = tmp_path / "run.csv"
+    assert main(["simulate", "ieee37_3mt", "--fault", "line=9-10", "--t-fault", "0.1", "--t-clear", "0.28",
+                 "--clear-mode", "keep", "--t-end", "5", "--out", str(out), "--design", str(path)]) == 0
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    dw = np.column_stack([data[f"{g}omega_pu"] for g in GENS]) - 1.0
+    j = np.sum(0.5 * ((dw[1:] ** 2).sum(1) + (dw[:-1] ** 2).sum(1)) * np.diff(data["t"]))
+    assert j == pytest.approx(res.J, rel=1e-6)
+    sim = Simulator(system_for("ieee37_3mt"), record="none")
+    apply_settings(sim, d["settings"])
+    assert sim.get_param("IEEEST", "PSS_MT2", "KS")[0] == pytest.approx(d["settings"]["IEEEST"]["PSS_MT2"]["KS"])
+
+
+def test_design_cli_writes_a_design_and_a_plot(tmp_path):
+    out, png = tmp_path / "d.json", tmp_path / "c.png"
+    rc = main(["design", "ieee37_3mt", "--fault", "line=4-5", "--t-clear", "0.22", "--pss", "MT1", "--form", "3",
+               "--particles", "6", "--iters", "3", "--out", str(out), "--plot", str(png), "--no-progress"])
+    assert rc == 0 and png.stat().st_size > 0
+    d = json.loads(out.read_text())
+    assert d["format"] == "dgenv-design" and len(d["pso"]["history"]) == 3 and d["names"][0] == "MT1.KS"
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MTX")]), "MTX"),
+    (lambda: PSSDesign("MT1", form="7"), "form"),
+    (lambda: PSSDesign("MT1", form="custom", free=("KQ",)), "KQ"),
+    (lambda: PSSDesign("MT1", bounds={"KS": (5.0, 1.0)}), "bounds"),
+    (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")], index="eq9"), "index"),
+    (lambda: GPSOProblem([], [PSSDesign("MT1")]), "scenarios"),
+    (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")]).evaluate(np.zeros((2, 3))), "columns"),
+    (lambda: Envelope((0.0, 0.0), (0, 0), (1, 1)), "increasing"),
+])
+def test_bad_inputs_name_the_field(build, message):
+    with pytest.raises(ValueError, match=message):
+        build()
+
+
+def test_design_file_errors(tmp_path):
+    p = tmp_path / "x.json"
+    p.write_text(json.dumps({"format": "other"}))
+    with pytest.raises(ValueError, match="not a dgenv design"):
+        load_design(p)
+    p.write_text(json.dumps({"format": "dgenv-design", "schema_version": 99, "settings": {}}))
+    with pytest.raises(ValueError, match="schema_version"):
+        load_design(p)
+    assert main(["design", "ieee37_3mt", "--fault", "line=4-5", "--out", str(tmp_path / "d.json")]) == 2
