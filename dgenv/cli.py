@@ -1,5 +1,5 @@
 """Command line: ``dgenv simulate``, ``dgenv case show|export|list``, ``dgenv cct``, ``dgenv design``,
-``dgenv reproduce``, ``dgenv bench``."""
+``dgenv eig``, ``dgenv reproduce``, ``dgenv bench``."""
 
 from __future__ import annotations
 
@@ -131,9 +131,9 @@ def cmd_case(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import run_bench
+    from .bench import gpso_bench, run_bench
 
-    result = run_bench(quick=args.quick)
+    result = gpso_bench(progress=not args.json) if args.gpso else run_bench(quick=args.quick)
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
 
@@ -211,6 +211,8 @@ def main(argv=None) -> int:
     p = sub.add_parser("bench", help="speed benchmark against ANDES (prints JSON)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="smaller batches, for smoke tests")
+    p.add_argument("--gpso", action="store_true",
+                   help="the GPSO case instead: 50 particles x 50 generations, 18 PSS parameters on ieee37_3mt")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("cct", help="critical clearing time of every fault location, both clearing modes")
@@ -224,6 +226,10 @@ def main(argv=None) -> int:
     from .baselines.design_cli import add_cli as add_design_cli
 
     add_design_cli(sub, _parse_fault)
+
+    from .smallsignal import add_cli as add_eig_cli
+
+    add_eig_cli(sub)
 
     p = sub.add_parser("reproduce", help="reproduce a study of the dissertation (report, CSV, figures)")
     p.add_argument("name", help="study name, e.g. section-4.2")

@@ -204,6 +204,8 @@ class Simulator:
                 raise ValueError("IEEEST: time constants must be >= 0 and T6 > 0")
             if np.any(p[:, L.P_LSMIN] >= p[:, L.P_LSMAX]):
                 raise ValueError("IEEEST: LSMIN must be < LSMAX")
+            if np.any((p[:, L.P_T1] > 0) & (p[:, L.P_T2] == 0)) or np.any((p[:, L.P_T3] > 0) & (p[:, L.P_T4] == 0)):
+                raise ValueError("IEEEST: a lead (T1 or T3 > 0) needs its lag (T2 or T4) > 0, as the case loader requires")
         if model == "LFPI":
             p = self.gov[b, g]
             if np.any(p[:, L.G_PI_UMIN] >= p[:, L.G_PI_UMAX]):
