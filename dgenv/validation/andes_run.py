@@ -63,16 +63,17 @@ Induction motors (``Motor3``; ``docs/validation_motor.md``): the export replaces
 PQ load by ANDES's ``Motor3`` plus a ``Shunt`` (see ``dgenv.cases.andes_export``). ANDES's own
 power-flow guess for a motor (slip 1, ``vd = vq = Iq = 0``) leaves seven Jacobian entries zero
 at the first Newton iteration; they become nonzero at the second, and ANDES 2.0.0 reuses the
-first symbolic factorisation: KLU (its default) then crashes with a segmentation fault or
-silently returns a wrong solution (UMFPACK raises and refactorises, SciPy refactorises every
-time). The runner therefore starts ANDES's power flow at the motor's dgenv steady state (all
-eleven Motor3 variables, set after ``PFlow.init``): every entry is nonzero from the start, and
-Newton converges to the same operating point with any solver (SPEC 7 check: the result is not
-taken on trust, the power flow must converge and match). Per motor idx the results add
-``<id>.slip``, ``<id>.omega_pu`` (``1 - slip``), ``<id>.delta_rad`` (0, as in dgenv),
-``<id>.vt_pu``, ``<id>.pe_pu`` (``-P``, generator convention as dgenv), ``<id>.p_pu``,
-``<id>.q_pu`` (consumed), ``<id>.te_pu``, ``<id>.e1d``, ``<id>.e1q``; the current-mismatch check
-counts the motor's current (from ``Id``, ``Iq``) as a load current.
+first symbolic factorisation: KLU (its default) then crashes with a segmentation fault, or
+(start with only the slip set) its Newton steps go astray to a spurious root (motor bus at
+-0.02 pu, slip 0.99) that it reports as converged; UMFPACK raises and refactorises, SciPy
+refactorises every time. The runner therefore starts ANDES's power flow at the motor's dgenv
+steady state (all eleven Motor3 variables, set after ``PFlow.init``): every entry is nonzero
+from the start, and Newton (KLU or UMFPACK) converges in 3 iterations to the same operating
+point (``tests/test_motor_andes.py`` checks it against dgenv's power flow to 1e-6). Per motor
+idx the results add ``<id>.slip``, ``<id>.omega_pu`` (``1 - slip``), ``<id>.delta_rad`` (0, as
+in dgenv), ``<id>.vt_pu``, ``<id>.pe_pu`` (``-P``, generator convention as dgenv),
+``<id>.p_pu``, ``<id>.q_pu`` (consumed), ``<id>.te_pu``, ``<id>.e1d``, ``<id>.e1q``; the
+current-mismatch check counts the motor's current (from ``Id``, ``Iq``) as a load current.
 
 Not checks: a loss of synchronism (rotor-angle spread above 180 degrees) and an island without
 a source are reported in ``warnings`` but do not make the run suspect.
@@ -344,7 +345,7 @@ def _full_fault_restore(fault):
 def run_andes(case, events: list[dict], t_end: float, tstep: float | None, *,
               load_model="z", fault_restore: str = "all", deenergize_islands: bool = True,
               v_pin: float = 0.05, mismatch_atol: float = 1e-3,
-              mismatch_rtol: float = 1e-2) -> dict:
+              mismatch_rtol: float = 1e-2, switch_eps: float | None = None) -> dict:
     """Time-domain run of ``case`` (raw format-v1 dict or ``dgenv.cases.Case``) in ANDES; see
     the module docstring.
 
@@ -356,6 +357,11 @@ def run_andes(case, events: list[dict], t_end: float, tstep: float | None, *,
     lines, loads and shunts off in ANDES at the same instant (with extra ``Toggle``s) and report
     0 V for its buses: in ANDES a source-less island of several buses makes the Jacobian
     singular (NaN), and a single isolated bus keeps a meaningless voltage.
+    ``switch_eps``: ANDES puts extra steps at every event time ``+-eps`` (``None``: its own
+    ``eps = 1e-4`` s). Its implicit trapezoid starts the step after an event from the
+    *pre-event* derivatives (``f0`` is not re-evaluated after the switch), an error of about
+    ``eps/2 * (f_post - f_pre)`` in every state (for a motor's transient EMF at a fault, ~1e-3
+    pu; ``docs/validation_motor.md``); a smaller ``eps`` (e.g. 1e-7) shrinks it in proportion.
     """
     case = as_dict(case)
     if fault_restore not in ("all", "andes"):
@@ -387,6 +393,9 @@ def run_andes(case, events: list[dict], t_end: float, tstep: float | None, *,
                 warnings.append(f"t={t_s}: bus(es) {newly_dead} left without a source; their "
                                 "lines, loads and shunts are switched off in ANDES (0 V reported)")
         ss.setup()
+        if switch_eps is not None:
+            store0 = ss.store_switch_times      # called by TDS.init and on event refreshes
+            ss.store_switch_times = lambda models, eps=None: store0(models, eps=float(switch_eps))
         if fault_restore == "all" and ss.Fault.n:
             _full_fault_restore(ss.Fault)
         pf_v, pf_a = _pf(ss, warnings + cap.messages, maps)
