@@ -65,13 +65,28 @@ def angle_deviation(traj, reference="auto") -> np.ndarray:
     return rel - rel[:, :1]
 
 
+def speed_deviation(traj, reference="nominal") -> np.ndarray:
+    """Speed deviations, pu, shape ``(B, T, ng)``: from 1 pu (``"nominal"``), from the
+    inertia-weighted centre-of-inertia speed of the synchronous machines (``"coi"``: what a PSS
+    can act on when no governor holds the system frequency), or from a machine's speed (its id)."""
+    w = traj.omega
+    if reference == "nominal":
+        return w - 1.0
+    if reference == "coi":
+        sync = traj.system.sync_slots
+        m = traj.system.mach[sync, 0]
+        return w - (w[:, :, sync] * m).sum(axis=2, keepdims=True) / m.sum()
+    return w - w[:, :, [traj.gen(reference)]]
+
+
 def performance_index(traj, index: str = "eq4.1", gens=None, alpha: float = 1.0, beta: float = 1.0,
-                      reference="auto", t_from: float = 0.0) -> np.ndarray:
+                      reference="auto", t_from: float = 0.0, speed_reference="nominal") -> np.ndarray:
     """Performance index of every scenario of ``traj`` (shape ``(B,)``), trapezoidal in time.
 
     ``gens``: machine ids included (default: every synchronous machine); ``alpha``, ``beta``:
-    weights on speed (pu) and angle (rad) deviations for eq. 3.10 / 5.1; ``t_from``: integrate
-    from this time (s). A scenario stopped early (NaN records) gets ``inf``.
+    weights on speed (pu) and angle (rad) deviations for eq. 3.10 / 5.1; ``reference``: the angle
+    reference (:func:`angle_deviation`); ``speed_reference``: see :func:`speed_deviation`;
+    ``t_from``: integrate from this time (s). A scenario stopped early (NaN records) gets ``inf``.
     """
     if index not in INDICES:
         raise ValueError(f"index: must be one of {sorted(INDICES)}, got {index!r}")
@@ -79,7 +94,7 @@ def performance_index(traj, index: str = "eq4.1", gens=None, alpha: float = 1.0,
     cols = system.sync_slots if gens is None else [traj.gen(g) for g in gens]
     keep = traj.t >= t_from - 1e-12
     t = traj.t[keep]
-    dw = traj.omega[:, keep][:, :, cols] - 1.0
+    dw = speed_deviation(traj, speed_reference)[:, keep][:, :, cols]
     if index in ("eq4.1", "eq4.7"):
         f = dw ** 2
     else:

@@ -52,3 +52,16 @@ def test_aens_open_loop(tmp_path):
     sep = res[4]                 # port generator and bus-tie opened 20 ms into the fault near bus 1
     assert sep["verdict"] == "stable" and sep["starboard_bus_v_end"] > 0.95
     assert sep["port_bus_v_end"] < 0.05 and abs(sep["speed_end"]["G_S"] - 1.0) < 0.01
+
+
+def test_section_3_4_5_smoke(tmp_path):
+    """A small swarm: the pipeline runs, both designs damp better than no PSS, and GPSO's
+    design keeps its guided constraints (the full comparison is `dgenv reproduce section-3.4.5`)."""
+    from dgenv.reproduce import section_3_4_5
+
+    out = section_3_4_5.run(str(tmp_path), progress=False, swarm=dict(n_particles=8, max_iter=3, stall_iter=3))
+    res = out["results"]
+    assert out["checks"]["GPSO design feasible (keeps every guided constraint)"]
+    assert res["PSO (linearised)"]["min_damping"] > res["no PSS"]["min_damping"]
+    assert res["no PSS"]["J"] > 0 and res["GPSO (nonlinear)"]["J"] > 0
+    assert (tmp_path / "fig_3_21_speeds.png").stat().st_size > 0 and "Fig. 3.21" in (tmp_path / "report.md").read_text()

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..metrics import INDICES, performance_index
+from ..metrics import INDICES, performance_index, speed_deviation
 from ..scenarios import Scenario, system_for
 from ..sim.engine import Simulator
 from ..sim.kernel import ST_GUIDED, ST_OK
@@ -205,7 +205,9 @@ class GuidedConstraints:
     drifts in the network frame, so pass ``"coi"`` for disturbances that island DGs); ``pe_pu``: ``(lo, hi)`` on the real power in pu of the
     machine's own rating (default -1.5..3: the first swing after a 150 ms fault on the feeder
     reaches about 2x rating and is normal; beyond 3x a pole slip is under way); ``gens``:
-    machines watched (default: those being designed).
+    machines watched (default: those being designed); ``speed_reference``: what the speed
+    envelope is measured from (:func:`dgenv.metrics.speed_deviation`: ``"nominal"`` or
+    ``"coi"`` for a system without frequency control).
     """
 
     speed: Envelope = None
@@ -214,6 +216,7 @@ class GuidedConstraints:
     angle_reference: str = "auto"
     pe_pu: tuple = (-1.5, 3.0)
     gens: tuple = None
+    speed_reference: str = "nominal"
 
     @classmethod
     def default(cls, t_clear: float, **overrides) -> "GuidedConstraints":
@@ -225,7 +228,7 @@ class GuidedConstraints:
         env = lambda e: None if e is None else {"tau": list(e.tau), "lower": list(e.lower), "upper": list(e.upper)}  # noqa: E731
         return {"speed": env(self.speed), "voltage": env(self.voltage), "angle_deg": self.angle_deg,
                 "angle_reference": self.angle_reference, "pe_pu": self.pe_pu,
-                "gens": None if self.gens is None else list(self.gens)}
+                "gens": None if self.gens is None else list(self.gens), "speed_reference": self.speed_reference}
 
 
 @dataclass
@@ -249,12 +252,16 @@ class GPSOProblem:
     their free parameters in order (:attr:`names`). ``index``: a key of
     :data:`dgenv.metrics.INDICES`, with ``alpha``, ``beta`` for eqs. 3.10 / 5.1, over the
     machines ``index_gens`` (default: the designed ones). ``t_end``: simulated time (s);
-    ``chunk``: how often (s) violators are stopped (every step is still checked).
+    ``chunk``: how often (s) violators are stopped (every step is still checked). ``system``:
+    a prepared :class:`~dgenv.sim.system.DynamicSystem` to use instead of the scenarios'
+    operating point (e.g. a case with controllers added); its case name must match.
+    ``speed_reference``, ``angle_reference``: the index's deviations
+    (:func:`dgenv.metrics.performance_index`).
     """
 
     def __init__(self, scenarios, designs, *, index: str = "eq4.1", alpha: float = 1.0, beta: float = 1.0,
                  index_gens=None, constraints: GuidedConstraints = None, t_end: float = 5.0, chunk: float = 0.05,
-                 dt: float = None):
+                 dt: float = None, system=None, speed_reference: str = "nominal", angle_reference="auto"):
         scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
         if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
             raise ValueError("scenarios: need one or more dgenv.scenarios.Scenario objects")
@@ -266,7 +273,10 @@ class GPSOProblem:
         if index not in INDICES:
             raise ValueError(f"index: must be one of {sorted(INDICES)}, got {index!r}")
         self.scenarios, self.designs = scenarios, list(designs)
-        self.system = system_for(*ops.pop())
+        op = ops.pop()
+        if system is not None and system.case.name.split("@")[0] != op[0]:
+            raise ValueError(f"system: built from case {system.case.name}, the scenarios are for {op[0]}")
+        self.system = system if system is not None else system_for(*op)
         self.case = self.system.case
         gens = list(self.system.gen_ids)
         for d in self.designs:
@@ -275,6 +285,7 @@ class GPSOProblem:
             _controller_of(self.case, "IEEEST" if isinstance(d, PSSDesign) else "LFPI", d.gen)
         designed = tuple(dict.fromkeys(d.gen for d in self.designs))
         self.index, self.alpha, self.beta = index, float(alpha), float(beta)
+        self.speed_reference, self.angle_reference = speed_reference, angle_reference
         self.index_gens = tuple(index_gens) if index_gens else designed
         t_clear = max((s.t_cleared or 0.0) - (s.t_disturbance or 0.0) for s in scenarios)
         self.constraints = constraints if constraints is not None else GuidedConstraints.default(t_clear)
@@ -327,7 +338,8 @@ class GPSOProblem:
             tr = sim.advance(dur)
             self._check(sim, tr, t_dist, what, t_v)
         J = performance_index(sim.trajectory(), self.index, gens=self.index_gens, alpha=self.alpha,
-                              beta=self.beta).reshape(n, nd)
+                              beta=self.beta, reference=self.angle_reference,
+                              speed_reference=self.speed_reference).reshape(n, nd)
         ok = (sim.status == ST_OK).reshape(n, nd)
         feasible = ok.all(axis=1) & np.isfinite(J).all(axis=1)
         Jsum = np.where(feasible, J.sum(axis=1), np.inf)
@@ -352,7 +364,7 @@ class GPSOProblem:
         w = self.watch
         if c.speed is not None:
             lo, hi = c.speed.band(tau)
-            dw = tr.omega[:, :, w] - 1.0
+            dw = speed_deviation(tr, c.speed_reference)[:, :, w]
             labels.append(("speed", (dw < lo[..., None]).any(2) | (dw > hi[..., None]).any(2)))
         if c.voltage is not None:
             lo, hi = c.voltage.band(tau)
