@@ -1,5 +1,5 @@
 """Command line: ``dgenv simulate``, ``dgenv case show|export|list``, ``dgenv cct``, ``dgenv design``,
-``dgenv eig``, ``dgenv reproduce``, ``dgenv bench``."""
+``dgenv eig``, ``dgenv database``, ``dgenv reproduce``, ``dgenv bench``."""
 
 from __future__ import annotations
 
@@ -231,6 +231,10 @@ def main(argv=None) -> int:
 
     add_eig_cli(sub)
 
+    from .baselines.controller_db import add_cli as add_db_cli
+
+    add_db_cli(sub)
+
     p = sub.add_parser("reproduce", help="reproduce a study of the dissertation (report, CSV, figures)")
     p.add_argument("name", help="study name, e.g. section-4.2")
     p.add_argument("--out", required=True, help="output directory")
@@ -241,6 +245,8 @@ def main(argv=None) -> int:
         parser.error("case show/export need a CASE")
     if args.command == "case" and args.action == "export" and not args.out:
         parser.error("case export needs --out FILE")
+    if args.command == "database" and args.action == "build" and not args.case:
+        parser.error("database build needs --case CASE")
     try:
         return args.func(args)
     except (ValueError, KeyError) as exc:

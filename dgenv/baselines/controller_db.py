@@ -1,0 +1,242 @@
+"""The controller database of the local control agents (Appendix E ``controller`` matrix).
+
+Appendix E keeps one row per line and one page per fault type: ``controller(n, 1:18, m)``
+holds the PSS parameters (K, Tw, T1-T4) of the three microturbines designed together for a
+fault on line ``n`` of type ``m`` (PST codes 0-5 as pages 1-6), and column 19 their J. Here an
+entry is keyed by line and PST code and holds, per DG, the stabiliser settings (IEEEST fields),
+plus the design's J and its provenance (method, scenario, swarm, seed, time). A DG lacks a
+stored controller for a disturbance when the entry has no settings for it (Table 4.8's
+"found = no").
+
+Lookup follows Appendix E's fallback rule (``get_controller``): when the entry for the fault's
+type is empty, the pages are tried in order 0, 1, 2, 3, 4, 5 (three-phase first) and the first
+non-empty one is used; nothing is found when every page of that line is empty.
+
+Files are JSON with a format tag and a schema version, written atomically (temporary file,
+then rename). :func:`build_database` designs every (line, code) class by GPSO and saves after
+each class, so a build that is killed resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+
+from tqdm import tqdm
+
+FORMAT = "dgenv-controller-db"
+SCHEMA_VERSION = 1
+CODES = (0, 1, 2, 3, 4, 5)
+
+
+def _key(line, code) -> str:
+    a, b = line
+    if isinstance(code, bool) or code not in CODES:
+        raise ValueError(f"code: must be a PST code 0-5, got {code!r}")
+    return f"{a}-{b}/{int(code)}"
+
+
+class ControllerDB:
+    """Settings per (line, PST code) and DG, with J and provenance."""
+
+    def __init__(self, case: str, entries: dict = None, meta: dict = None):
+        self.case = case
+        self.entries = dict(entries or {})
+        self.meta = dict(meta or {})
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def keys(self):
+        return list(self.entries)
+
+    def put(self, line, code, gen_settings: dict, J, provenance: dict) -> None:
+        """Store ``{gen: {field: value}}`` (IEEEST fields per DG) for a fault class."""
+        if not gen_settings or not all(isinstance(v, dict) and v for v in gen_settings.values()):
+            raise ValueError("gen_settings: need {gen: {field: value, ...}, ...} with at least one DG")
+        self.entries[_key(line, code)] = {"line": [line[0], line[1]], "code": int(code),
+                                          "gens": {str(g): dict(v) for g, v in gen_settings.items()},
+                                          "J": None if J is None else float(J), "provenance": dict(provenance)}
+
+    def forget(self, gen, line, code) -> None:
+        """Remove DG ``gen``'s settings from one class (a DG 'lacking' a controller)."""
+        e = self.entries.get(_key(line, code))
+        if e is not None:
+            e["gens"].pop(str(gen), None)
+
+    def has(self, gen, line, code) -> bool:
+        e = self.entries.get(_key(line, code))
+        return e is not None and str(gen) in e["gens"]
+
+    def lookup(self, gen, line, code):
+        """``(settings, code_used)`` for DG ``gen`` and a fault on ``line`` of type ``code``,
+        with the Appendix E fallback through the other types; ``None`` when nothing is stored.
+        ``line`` may be given in either direction."""
+        _key(line, code)
+        for ln in (tuple(line), tuple(line)[::-1]):
+            if self.has(gen, ln, code):
+                return dict(self.entries[_key(ln, code)]["gens"][str(gen)]), int(code)
+        for c in CODES:
+            for ln in (tuple(line), tuple(line)[::-1]):
+                if self.has(gen, ln, c):
+                    return dict(self.entries[_key(ln, c)]["gens"][str(gen)]), c
+        return None
+
+    def to_dict(self) -> dict:
+        return {"format": FORMAT, "schema_version": SCHEMA_VERSION, "case": self.case, "meta": self.meta,
+                "entries": self.entries}
+
+    def save(self, path) -> None:
+        """Write atomically (a reader never sees half a file)."""
+        directory = os.path.dirname(os.path.abspath(path)) or "."
+        fd, tmp = tempfile.mkstemp(dir=directory, suffix=".json.tmp")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            raise
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "database") -> "ControllerDB":
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            raise ValueError(f"{source}: not a dgenv controller database (format = "
+                             f"{d.get('format') if isinstance(d, dict) else type(d).__name__!r})")
+        if d.get("schema_version") != SCHEMA_VERSION:
+            raise ValueError(f"{source}: schema_version {d.get('schema_version')!r}, this dgenv reads {SCHEMA_VERSION}")
+        if not isinstance(d.get("case"), str):
+            raise ValueError(f"{source}: field 'case' missing or not a string")
+        entries = d.get("entries")
+        if not isinstance(entries, dict):
+            raise ValueError(f"{source}: field 'entries' missing or not an object")
+        for k, e in entries.items():
+            for f in ("line", "code", "gens", "J", "provenance"):
+                if f not in e:
+                    raise ValueError(f"{source}: entries[{k!r}] has no field {f!r}")
+            if _key(e["line"], e["code"]) != k:
+                raise ValueError(f"{source}: entries[{k!r}] does not match its line/code {e['line']}/{e['code']}")
+        return cls(d["case"], entries, d.get("meta"))
+
+    @classmethod
+    def load(cls, path) -> "ControllerDB":
+        with open(path) as fh:
+            try:
+                d = json.load(fh)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{path}: not JSON ({exc})") from None
+        return cls.from_dict(d, str(path))
+
+
+def design_class(case: str, line, code: int, gens, *, t_on: float = 0.1, t_clear: float = 0.15,
+                 mode: str = "keep", form: str = "3", n_particles: int = 30, max_iter: int = 20,
+                 stall_iter: int = 6, seed: int = 0, t_end: float = 5.0):
+    """GPSO design of the PSSs of ``gens`` for one fault class; returns
+    ``(gen_settings, J, provenance)`` (``gen_settings`` empty when no particle was feasible)."""
+    from ..scenarios import Disturbance, Scenario
+    from .gpso import GPSOProblem, PSSDesign, _controller_of, design
+
+    a, b = line
+    if code <= 3:
+        d = Disturbance("fault", t_on, t_on + t_clear, a=a, b=b, code=code, mode=mode)
+    elif code == 4:
+        d = Disturbance("line_loss", t_on, None, a=a, b=b)
+    else:
+        d = Disturbance("load_loss", t_on, None, a=b)
+    scn = Scenario(f"db/{a}-{b}/{code}", case, (d,))
+    problem = GPSOProblem(scn, [PSSDesign(g, form=form) for g in gens], t_end=t_end)
+    res = design(problem, n_particles=n_particles, max_iter=max_iter, stall_iter=stall_iter, seed=seed)
+    settings = {}
+    if res.feasible:
+        for g in gens:
+            settings[g] = res.settings["IEEEST"][_controller_of(problem.case, "IEEEST", g)]
+    prov = {"method": "gpso", "scenario": scn.to_dict(), "form": form, "n_particles": n_particles,
+            "max_iter": max_iter, "stall_iter": stall_iter, "seed": seed, "index": res.index,
+            "generations": res.pso["iterations"], "J_case_settings": res.baseline["J"],
+            "wall_s": round(res.wall_s, 3), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    return settings, res.J, prov
+
+
+def build_database(case: str, path, *, lines=None, codes=(0,), gens=None, resume: bool = True,
+                   progress: bool = True, **design_kw) -> ControllerDB:
+    """Design every (line, code) class of ``case`` and store it in ``path``.
+
+    ``lines``: (a, b) pairs (default: every in-service line, fault at its first-named end);
+    ``gens``: DGs designed together (default: every synchronous machine). The file is saved
+    after each class; with ``resume`` an existing file is loaded and its classes skipped.
+    """
+    from ..scenarios import system_for
+
+    system = system_for(case)
+    net = system.net
+    if lines is None:
+        lines = [(net.bus_ids[net.line_from[k]], net.bus_ids[net.line_to[k]])
+                 for k in range(len(net.line_ids)) if net.line_in_service[k]
+                 and net.bus_ids[net.line_from[k]] not in [net.bus_ids[i] for i in system.infinite_bus]]
+    gens = list(gens or [system.gen_ids[g] for g in system.sync_slots])
+    if resume and os.path.exists(path):
+        db = ControllerDB.load(path)
+        if db.case != case:
+            raise ValueError(f"{path}: a database of case {db.case}, not {case}")
+    else:
+        db = ControllerDB(case, meta={"gens": gens, "design": {k: v for k, v in design_kw.items()}})
+    todo = [(tuple(ln), c) for ln in lines for c in codes if _key(ln, c) not in db.entries]
+    for ln, c in tqdm(todo, desc=f"controller database {case}", disable=not progress):
+        settings, J, prov = design_class(case, ln, c, gens, **design_kw)
+        if settings:
+            db.put(ln, c, settings, J, prov)
+        else:                  # designed, nothing feasible: kept (empty) so a resumed build skips it
+            db.entries[_key(ln, c)] = {"line": list(ln), "code": c, "gens": {}, "J": None, "provenance": prov}
+        db.save(path)
+    return db
+
+
+def _parse_lines(text):
+    out = []
+    for item in filter(None, (text or "").split(",")):
+        a, sep, b = item.partition("-")
+        if not sep:
+            raise ValueError(f"--lines: expected A-B[,A-B...], got {item!r}")
+        out.append(tuple(int(v) if v.strip().lstrip("-").isdigit() else v.strip() for v in (a, b)))
+    return out or None
+
+
+def cmd_database(args) -> int:
+    if args.action == "show":
+        db = ControllerDB.load(args.path)
+        print(f"{args.path}: case {db.case}, {len(db)} classes")
+        for k in sorted(db.entries):
+            e = db.entries[k]
+            j = "infeasible" if e["J"] is None else f"J {e['J']:.4g}"
+            print(f"  {k:>12}  {j:>14}  DGs: {', '.join(sorted(e['gens'])) or '-'}")
+        return 0
+    codes = tuple(int(c) for c in args.codes.split(","))
+    db = build_database(args.case, args.path, lines=_parse_lines(args.lines), codes=codes,
+                        gens=args.gens.split(",") if args.gens else None, resume=not args.fresh,
+                        t_clear=args.t_clear, mode=args.mode, form=args.form, n_particles=args.particles,
+                        max_iter=args.iters, stall_iter=args.stall, seed=args.seed)
+    print(f"{args.case}: {len(db)} classes in {args.path}")
+    return 0
+
+
+def add_cli(sub) -> None:
+    """Register ``dgenv database build|show`` on the CLI's subparsers."""
+    p = sub.add_parser("database", help="build (GPSO per fault class, resumable) or show a controller database")
+    p.add_argument("action", choices=("build", "show"))
+    p.add_argument("path", help="database JSON file (written atomically after each class)")
+    p.add_argument("--case", help="case to build for (build)")
+    p.add_argument("--lines", help="A-B,... fault at the A end (default: every line)")
+    p.add_argument("--codes", default="0", help="PST codes, comma separated (default 0)")
+    p.add_argument("--gens", help="DGs designed together (default: all)")
+    p.add_argument("--t-clear", type=float, default=0.15, help="fault duration of the design disturbance, s")
+    p.add_argument("--mode", choices=("trip", "keep"), default="keep")
+    p.add_argument("--form", choices=("3", "6"), default="3", help="PSS parameter form")
+    p.add_argument("--particles", type=int, default=30)
+    p.add_argument("--iters", type=int, default=20)
+    p.add_argument("--stall", type=int, default=6)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fresh", action="store_true", help="start over instead of resuming an existing file")
+    p.set_defaults(func=cmd_database)
