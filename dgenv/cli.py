@@ -141,9 +141,8 @@ def cmd_bench(args) -> int:
 def cmd_cct(args) -> int:
     import csv
     import io
-    import os
-    import tempfile
 
+    from .atomic import write_text_atomic
     from .cases import load_case
     from .cct import cct_map
 
@@ -153,11 +152,7 @@ def cmd_cct(args) -> int:
     writer = csv.DictWriter(buf, fieldnames=["a", "b", "mode", "cct_s", "verdict_above"])
     writer.writeheader()
     writer.writerows(rows)
-    directory = os.path.dirname(os.path.abspath(args.out))
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(buf.getvalue())
-    os.replace(tmp, args.out)
+    write_text_atomic(args.out, buf.getvalue())
     finite = [r["cct_s"] for r in rows if 0 < r["cct_s"] < float("inf")]
     print(f"{case.name}: {len(rows)} fault locations x modes; shortest finite CCT "
           f"{min(finite) if finite else float('nan'):.3f} s; wrote {args.out}")

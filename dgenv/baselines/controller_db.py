@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 
 from tqdm import tqdm
+
+from ..atomic import atomic_open
 
 FORMAT = "dgenv-controller-db"
 SCHEMA_VERSION = 1
@@ -90,16 +91,8 @@ class ControllerDB:
 
     def save(self, path) -> None:
         """Write atomically (a reader never sees half a file)."""
-        directory = os.path.dirname(os.path.abspath(path)) or "."
-        fd, tmp = tempfile.mkstemp(dir=directory, suffix=".json.tmp")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            raise
+        with atomic_open(path) as fh:
+            json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "database") -> "ControllerDB":

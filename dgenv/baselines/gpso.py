@@ -25,13 +25,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..atomic import atomic_open
 from ..metrics import INDICES, performance_index, speed_deviation
 from ..scenarios import Scenario, system_for
 from ..sim.engine import Simulator
@@ -436,16 +435,8 @@ class DesignResult:
 
     def save(self, path) -> None:
         """Write the design as JSON atomically (temporary file, then rename)."""
-        directory = os.path.dirname(os.path.abspath(path)) or "."
-        fd, tmp = tempfile.mkstemp(dir=directory, suffix=".json.tmp")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            raise
+        with atomic_open(path) as fh:
+            json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
 
 
 def settings_of(problem: GPSOProblem, x) -> dict:

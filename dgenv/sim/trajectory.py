@@ -10,12 +10,12 @@ negative) per unit on the system base. ``vphasor`` holds the complex bus voltage
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+
+from ..atomic import atomic_open
 
 
 @dataclass
@@ -93,13 +93,5 @@ class Trajectory:
     def to_csv(self, path, scenario: int = 0) -> None:
         cols = self.columns(scenario)
         data = np.column_stack(list(cols.values()))
-        directory = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(dir=directory, suffix=".csv.tmp")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                np.savetxt(fh, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_open(path) as fh:
+            np.savetxt(fh, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")

@@ -1,0 +1,44 @@
+"""Atomic file writes: a reader sees the old file or the new one, never half of one.
+
+The content goes to a temporary file in the target's folder, is flushed to disk, gets the
+permissions a plain ``open(path, "w")`` would give (0666 less the umask; ``mkstemp`` alone
+makes it 0600), and is renamed over the target (``os.replace``, atomic on POSIX and Windows).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextmanager
+def atomic_open(path, mode: str = "w"):
+    """``with atomic_open(path) as fh: ...`` writes ``path`` atomically (``mode`` "w" or "wb")."""
+    if mode not in ("w", "wb"):
+        raise ValueError(f"mode: must be 'w' or 'wb', got {mode!r}")
+    directory = os.path.dirname(os.path.abspath(path)) or "."
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_text_atomic(path, text: str) -> None:
+    with atomic_open(path) as fh:
+        fh.write(text)
