@@ -9,6 +9,10 @@ can be shipped as files and an episode can be reproduced from its record.
 The operating point is not a load step: :func:`system_for` builds the case at that point
 (loads scaled, DG set points scaled, substation impedance scaled), solves its power flow
 and initialises the dynamic system there (cached), so an undisturbed scenario is at rest.
+
+The named, frozen sets and the calibrated samplers live in :mod:`dgenv.scenario_sets`; their
+entry points (``get_set``, ``sample_scenarios``, ``SET_NAMES``, ``SETS_VERSION``, ...) are
+re-exported here, loaded on first use.
 """
 
 from __future__ import annotations
@@ -271,10 +275,23 @@ def operating_case(case: str, load_scale: float = 1.0, dispatch_scale: float = 1
     return out
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=256)
 def system_for(case: str, load_scale: float = 1.0, dispatch_scale: float = 1.0,
                substation_x_scale: float = 1.0):
     """Initialised dynamic system of ``case`` at an operating point (cached; do not modify it)."""
     from .sim.system import DynamicSystem
 
     return DynamicSystem(operating_case(case, load_scale, dispatch_scale, substation_x_scale))
+
+
+_SET_API = ("SET_NAMES", "SETS_VERSION", "get_set", "sample_scenarios", "build_sets", "find_scenario",
+            "pick_scenario", "available_sets")
+
+
+def __getattr__(name):
+    """Re-export of the scenario-set API on first use (``dgenv.scenario_sets`` imports this module)."""
+    if name in _SET_API:
+        from . import scenario_sets
+
+        return getattr(scenario_sets, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
