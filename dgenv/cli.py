@@ -1,5 +1,5 @@
 """Command line: ``dgenv simulate``, ``dgenv case show|export|list``, ``dgenv cct``, ``dgenv design``,
-``dgenv eig``, ``dgenv database``, ``dgenv reproduce``, ``dgenv bench``."""
+``dgenv eig``, ``dgenv database``, ``dgenv play``, ``dgenv reproduce``, ``dgenv bench``."""
 
 from __future__ import annotations
 
@@ -133,7 +133,12 @@ def cmd_case(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import gpso_bench, run_bench
 
-    result = gpso_bench(progress=not args.json) if args.gpso else run_bench(quick=args.quick)
+    if args.env:
+        from .envs.bench_env import env_bench
+
+        result = env_bench(quick=args.quick)
+    else:
+        result = gpso_bench(progress=not args.json) if args.gpso else run_bench(quick=args.quick)
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
 
@@ -206,6 +211,7 @@ def main(argv=None) -> int:
     p = sub.add_parser("bench", help="speed benchmark against ANDES (prints JSON)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="smaller batches, for smoke tests")
+    p.add_argument("--env", action="store_true", help="environment steps/s with random actions (single and N = 64)")
     p.add_argument("--gpso", action="store_true",
                    help="the GPSO case instead: 50 particles x 50 generations, 18 PSS parameters on ieee37_3mt")
     p.set_defaults(func=cmd_bench)
@@ -229,6 +235,10 @@ def main(argv=None) -> int:
     from .baselines.controller_db import add_cli as add_db_cli
 
     add_db_cli(sub)
+
+    from .envs.play import add_cli as add_play_cli
+
+    add_play_cli(sub)
 
     p = sub.add_parser("reproduce", help="reproduce a study of the dissertation (report, CSV, figures)")
     p.add_argument("name", help="study name, e.g. section-4.2")

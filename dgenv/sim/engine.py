@@ -5,7 +5,10 @@ events (faults, switching, load steps, generator trips), in controller parameter
 (:meth:`Simulator.set_param`) and in generator connection (:meth:`Simulator.set_online`).
 :meth:`Simulator.advance` integrates all of them by a given duration in one compiled call;
 calls can be interleaved with parameter and connection changes, which is how the
-environments step it. :meth:`Simulator.run` is ``advance`` to a final time.
+environments step it. :meth:`Simulator.run` is ``advance`` to a final time. For callers that
+step indefinitely: ``advance(..., keep=False)`` (no history), :meth:`Simulator.reset` and
+:meth:`Simulator.park` (reuse and idle slots), ``Simulator(parallel=False)`` (the kernel in the
+calling thread, :func:`run_serial`).
 
 Time grid: fixed step ``dt``; events land on their exact times (the step is split there);
 records are taken every ``record_every`` steps. At an event instant the record shows the state
@@ -28,15 +31,39 @@ from typing import Iterable
 import numpy as np
 
 from . import layout as L
-from .kernel import ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, derivatives_at, record_point, run_batch
+from .jit import jit
+from .kernel import (ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, _run_one, derivatives_at, record_point,
+                     run_batch)
 from .system import DynamicSystem
 from .trajectory import Trajectory
 
+ST_PARKED = -1   # set by Simulator.park: not integrated until Simulator.reset (the kernel skips status != 0)
 STATUS_TEXT = {ST_OK: "ok", ST_NONFINITE: "diverged (non-finite state)",
                ST_OVERSPEED: "stopped: rotor speed outside the model's range",
-               ST_GUIDED: "stopped: guided constraint violated"}
+               ST_GUIDED: "stopped: guided constraint violated",
+               ST_PARKED: "parked (not integrated until reset)"}
 RECORD_MODES = ("all", "gens", "none")
 STEP_CANDIDATES = (0.005, 0.004, 0.0025, 0.002, 0.001, 0.0005)
+
+
+@jit
+def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
+               zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
+               rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop):
+    """``kernel.run_batch`` in the calling thread, one scenario after the other.
+
+    Same arguments and results; no thread pool is woken, which is faster for small batches and
+    on a machine whose other cores are busy (``Simulator(parallel=False)``).
+    """
+    for b in range(x.shape[0]):
+        c, s, ts = _run_one(x[b], step0, h, nsteps, rec_every, mp[b], ep[b], pp[b], gp[b], cur[b],
+                            sw_t[b], sw_s[b], nsw[b], zpool, vcpool, zopool, vcopool, gonpool, zspool,
+                            zsi, zsp, vmin, omega_limit, rec_delta[b], rec_omega[b], rec_vt[b], rec_pe[b], rec_qe[b],
+                            rec_vbus[b], jacc[b], status[b])
+        cur[b] = c
+        if status[b] == ST_OK and s != ST_OK:
+            t_stop[b] = ts
+        status[b] = s
 
 
 def _fastest_rate(system) -> float:
@@ -104,10 +131,13 @@ class Simulator:
         Record every this many steps.
     omega_limit : float
         A scenario whose rotor speed leaves ``1 +- omega_limit`` pu is stopped and flagged.
+    parallel : bool
+        True: scenarios run on numba's thread pool (``kernel.run_batch``); False: one after the
+        other in the calling thread (``run_serial``; same results, less overhead per call).
     """
 
     def __init__(self, case, batch: int = 1, dt=None, record: str = "all",
-                 record_every: int = 1, omega_limit: float = 0.5):
+                 record_every: int = 1, omega_limit: float = 0.5, parallel: bool = True):
         self.system = case if isinstance(case, DynamicSystem) else DynamicSystem(case)
         sys_ = self.system
         if dt is None:
@@ -122,6 +152,7 @@ class Simulator:
             raise ValueError(f"record_every: must be a positive integer, got {record_every!r}")
         self.batch, self.dt, self.record, self.record_every = batch, float(dt), record, record_every
         self.omega_limit = float(omega_limit)
+        self._run = run_batch if parallel else run_serial
         rep = lambda a: np.repeat(a[None], batch, axis=0).copy()  # noqa: E731
         self.mach, self.exc, self.pss, self.gov = rep(sys_.mach), rep(sys_.exc), rep(sys_.pss), rep(sys_.gov)
         self.x = rep(sys_.x0)
@@ -131,13 +162,18 @@ class Simulator:
         self.j_speed = np.zeros((batch, sys_.ng))
         self._pool_index = {}
         self._pool = []
+        self._pool_conds = []          # condition of each pool entry
+        self._trans = {}               # (pool id, action) -> pool id after the action
         self._stacked = None
-        c0 = sys_.initial_condition()
+        c0 = self._cond0 = sys_.initial_condition()
         self._cond = [c0] * batch
         self._cur = np.full(batch, self._pool_id(c0), dtype=np.int64)
+        self._cond_k = [int(self._cur[0])] * batch     # pool id of self._cond[b]
         self._pending = [[] for _ in range(batch)]
         self._check_dt()
         self._chunks = []
+        self._last = None
+        self._no_switch = None
         self._record_now()
 
     @property
@@ -162,9 +198,9 @@ class Simulator:
                 if t < self.t - 1e-12:
                     raise ValueError(f"{type(ev).__name__} at t={t} s is in the past (now t={self.t} s)")
                 acts.append((float(t), action))
-        probe = self._cond[0]
+        probe = self._cond_k[0]
         for _, action in sorted(acts, key=lambda a: a[0]):
-            probe = self.system.apply(probe, action)  # validates ids before anything is written
+            probe = self._transition(probe, action)  # validates ids before anything is written
         for b in self._scenarios(scenarios):
             self._pending[b] = sorted(self._pending[b] + acts, key=lambda a: a[0])
 
@@ -237,11 +273,50 @@ class Simulator:
             raise KeyError(f"resynchronise: {gen!r} is not a fuel cell of case {sys_.case.name}")
         if self.record != "all":
             raise ValueError("resynchronise needs the bus voltage phasors: build the Simulator with record='all'")
-        last = self._chunks[-1]
+        last = self._last
         bus = sys_.gen_bus[g]
         offset = sys_.x0[g, L.X_DELTA] - np.angle(sys_.pf.v[bus])
         for b in self._scenarios(scenarios):
             self.x[b, g, L.X_DELTA] = np.angle(last.vphasor[b, -1, bus]) + offset
+
+    def reset(self, scenarios=None) -> None:
+        """Return scenarios to the case's initial operating point, at rest.
+
+        States, controller parameters (undoing ``set_param``), network condition and machine
+        connection go back to their initial values; pending events are dropped; the status, the
+        stop time and ``j_speed`` are cleared (a parked scenario runs again). With ``scenarios``
+        None the whole batch is reset and the time goes back to 0 with a fresh record history;
+        otherwise the time runs on (the batch shares one clock), so events for a reset scenario
+        are scheduled relative to ``t``.
+        """
+        sys_ = self.system
+        b = self._scenarios(scenarios)
+        self.x[b] = sys_.x0
+        self.mach[b], self.exc[b], self.pss[b], self.gov[b] = sys_.mach, sys_.exc, sys_.pss, sys_.gov
+        self.status[b] = ST_OK
+        self.t_stop[b] = np.nan
+        self.j_speed[b] = 0.0
+        c0 = self._cond0
+        k0 = self._pool_id(c0)
+        for i in b:
+            self._cond[i] = c0
+            self._cond_k[i] = k0
+            self._pending[i] = []
+        self._cur[b] = k0
+        if scenarios is None:
+            self._step = 0
+            self._chunks = []
+            self._record_now()
+
+    def park(self, scenarios) -> None:
+        """Stop integrating the given scenarios until they are ``reset`` (status ``ST_PARKED``).
+
+        A parked scenario costs almost nothing in ``advance`` (its records are NaN); this lets
+        one Simulator hold idle slots, as the environments' vector env does.
+        """
+        b = self._scenarios(scenarios)
+        self.status[b] = ST_PARKED
+        self.t_stop[b] = self.t
 
     # ---------------- network pool ----------------
     def _pool_id(self, cond) -> int:
@@ -249,9 +324,18 @@ class Simulator:
         if k is None:
             k = len(self._pool)
             self._pool.append(self.system.reduce(cond))
+            self._pool_conds.append(cond)
             self._pool_index[cond] = k
             self._stacked = None
         return k
+
+    def _transition(self, k: int, action) -> int:
+        """Pool id of the condition after ``action`` on pool entry ``k`` (memoised)."""
+        key = (k, action)
+        k2 = self._trans.get(key)
+        if k2 is None:
+            k2 = self._trans[key] = self._pool_id(self.system.apply(self._pool_conds[k], action))
+        return k2
 
     def _stack(self):
         if self._stacked is None:
@@ -259,49 +343,63 @@ class Simulator:
         return self._stacked
 
     # ---------------- integration ----------------
-    def advance(self, duration: float) -> Trajectory:
-        """Integrate every scenario by ``duration`` s (a multiple of ``dt``); return the records."""
+    def _schedule(self, b: int, t1: float):
+        """Take scenario ``b``'s pending actions up to ``t1`` s: their times and pool states."""
+        ts, ss = [], []
+        k = self._cond_k[b]
+        later = []
+        for t, action in self._pending[b]:
+            if t <= t1 + 1e-9:
+                k = self._transition(k, action)
+                if ts and abs(ts[-1] - t) < 1e-12:
+                    ss[-1] = k
+                else:
+                    ts.append(t)
+                    ss.append(k)
+            else:
+                later.append((t, action))
+        self._pending[b] = later
+        self._cond_k[b] = k
+        self._cond[b] = self._pool_conds[k]
+        return ts, ss
+
+    def advance(self, duration: float, keep: bool = True) -> Trajectory:
+        """Integrate every scenario by ``duration`` s (a multiple of ``dt``); return the records.
+
+        ``keep=False`` leaves the records out of the history that :meth:`trajectory` returns
+        (for callers such as the environments that step indefinitely and only need each chunk).
+        """
         n = duration / self.dt
         nsteps = int(round(n))
         if nsteps < 1 or abs(n - nsteps) > 1e-6:
             raise ValueError(f"advance: duration {duration} s must be a positive multiple of dt = {self.dt} s")
         step0 = self._step
         t1 = (step0 + nsteps) * self.dt
-        sched_t, sched_s = [], []
-        for b in range(self.batch):
-            ts, ss = [], []
-            cond = self._cond[b]
-            keep = []
-            for t, action in self._pending[b]:
-                if t <= t1 + 1e-9:
-                    cond = self.system.apply(cond, action)
-                    if ts and abs(ts[-1] - t) < 1e-12:
-                        ss[-1] = self._pool_id(cond)
-                    else:
-                        ts.append(t)
-                        ss.append(self._pool_id(cond))
-                else:
-                    keep.append((t, action))
-            self._pending[b] = keep
-            self._cond[b] = cond
-            sched_t.append(ts)
-            sched_s.append(ss)
-        kmax = max(1, max(len(s) for s in sched_t))
-        sw_t = np.full((self.batch, kmax), np.inf)
-        sw_s = np.zeros((self.batch, kmax), dtype=np.int64)
-        nsw = np.zeros(self.batch, dtype=np.int64)
-        for b in range(self.batch):
-            nsw[b] = len(sched_t[b])
-            sw_t[b, :nsw[b]] = sched_t[b]
-            sw_s[b, :nsw[b]] = sched_s[b]
+        due = t1 + 1e-9                         # pending lists are sorted by time
+        sched = {b: self._schedule(b, t1) for b in range(self.batch)
+                 if self._pending[b] and self._pending[b][0][0] <= due}
+        if sched:
+            kmax = max(len(ts) for ts, _ in sched.values())
+            sw_t = np.full((self.batch, max(1, kmax)), np.inf)
+            sw_s = np.zeros((self.batch, max(1, kmax)), dtype=np.int64)
+            nsw = np.zeros(self.batch, dtype=np.int64)
+            for b, (ts, ss) in sched.items():
+                nsw[b] = len(ts)
+                sw_t[b, :nsw[b]] = ts
+                sw_s[b, :nsw[b]] = ss
+        else:                                   # no switching: the kernel only reads these
+            if self._no_switch is None:
+                self._no_switch = (np.full((self.batch, 1), np.inf), np.zeros((self.batch, 1), dtype=np.int64),
+                                   np.zeros(self.batch, dtype=np.int64))
+            sw_t, sw_s, nsw = self._no_switch
         zp, vcp, zop, vcop, gonp, zsp = self._stack()
         nrec = nsteps // self.record_every if self.record != "none" else 0
         ng, nb_ = self.system.ng, self.system.net.nb
-        rd = np.full((self.batch, nrec, ng), np.nan)
-        ro, rv, rp, rq = rd.copy(), rd.copy(), rd.copy(), rd.copy()
-        rb = np.full((self.batch, nrec, nb_ if self.record == "all" else 0), np.nan, dtype=np.complex128)
+        # the kernel writes every record row (NaN for a stopped scenario), so no fill is needed
+        rd, ro, rv, rp, rq = (np.empty((self.batch, nrec, ng)) for _ in range(5))
+        rb = np.empty((self.batch, nrec, nb_ if self.record == "all" else 0), dtype=np.complex128)
         sys_ = self.system
-        run_batch(self.x, step0, self.dt, nsteps, self.record_every, self.mach, self.exc, self.pss, self.gov,
+        self._run(self.x, step0, self.dt, nsteps, self.record_every, self.mach, self.exc, self.pss, self.gov,
                   self._cur, sw_t, sw_s, nsw, zp, vcp, zop, vcop, gonp, zsp,
                   sys_.zip_si, sys_.zip_sp, sys_.zip_vmin,
                   self.omega_limit, rd, ro, rv, rp, rq, rb, self.j_speed, self.status, self.t_stop)
@@ -309,7 +407,10 @@ class Simulator:
         times = (step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt
         chunk = Trajectory(sys_, times, rd, ro, rv, rp, rq, rb if self.record == "all" else None)
         if self.record != "none":
-            self._chunks.append(chunk)
+            if nrec:
+                self._last = chunk
+            if keep:
+                self._chunks.append(chunk)
         return chunk
 
     def run(self, t_end: float) -> Trajectory:
@@ -335,8 +436,8 @@ class Simulator:
             c = self._cur[b]
             record_point(self.x[b], self.mach[b], self.exc[b], self.pss[b], self.gov[b], zp[c], vcp[c], gonp[c],
                          sys_.zip_si, sys_.zip_sp, zsp[c], sys_.zip_vmin, zop[c], vcop[c], rd[b], ro[b], rv[b], rp[b], rq[b], rb[b])
-        self._chunks.append(Trajectory(sys_, np.array([self.t]), rd, ro, rv, rp, rq,
-                                       rb if self.record == "all" else None))
+        self._last = Trajectory(sys_, np.array([self.t]), rd, ro, rv, rp, rq, rb if self.record == "all" else None)
+        self._chunks.append(self._last)
 
     # ---------------- diagnostics ----------------
     def derivatives(self, scenario: int = 0) -> np.ndarray:

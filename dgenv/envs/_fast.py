@@ -1,0 +1,377 @@
+"""Compiled bookkeeping of the environments' step: windows, indices, checks, observations.
+
+These loops only turn the engine's records into the RL quantities of ``docs/environments.md``
+(the J_LCA increments, the ride-through and collapse counters, the angle checks, rewards,
+episode ends and the observation vectors); they hold no device physics. They are compiled
+because at one scenario per step the same work in NumPy costs several times the simulation.
+Numba caches them by this file only, so every constant they use is defined here
+(``observation`` re-exports the scales).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+V_SCALE = 0.1        # pu of terminal voltage per unit of observation
+W_SCALE = 0.01       # pu of speed per unit of observation
+OBS_CLIP = 10.0      # observations are clipped to [-OBS_CLIP, OBS_CLIP]
+
+V_RUNNING, V_STABLE, V_LOS, V_COLLAPSE, V_DIVERGED, V_ALL_OFF, V_FREQ = 0, 1, 2, 3, 4, 5, 6
+
+_jit = nb.njit(cache=True, error_model="numpy")
+
+
+@_jit
+def ride_through_sample(v, assessed, under, over, under_v, under_t, over_v, over_t, period):
+    """Advance one DG's envelope counters by one voltage sample ``v`` (pu); True when outside.
+
+    ``under[k]`` / ``over[k]``: seconds the voltage has been continuously below ``under_v[k]``
+    / above ``over_v[k]``; outside the envelope when one exceeds its allowed time
+    (``dgenv.envs.reward``). A DG not ``assessed`` (disconnected) has its counters reset.
+    """
+    bad = False
+    for k in range(under_v.shape[0]):
+        if assessed and v < under_v[k]:
+            under[k] += period
+            if under[k] > under_t[k] + 1e-9:
+                bad = True
+        else:
+            under[k] = 0.0
+    for k in range(over_v.shape[0]):
+        if assessed and v > over_v[k]:
+            over[k] += period
+            if over[k] > over_t[k] + 1e-9:
+                bad = True
+        else:
+            over[k] = 0.0
+    return bad
+
+
+@_jit
+def post_step(idx, vt, om, pe, qe, delta, jspeed, stopped, cur, lab_tab, inf_tab, machine_slots, conn, disc, live,
+              j_prev, j_lca, win, under, over, collapse_t, freq_t, angle, sep_deg, steps, alive,
+              under_v, under_t, over_v, over_t, par, reward, term, trunc, outside, verdict, done):
+    """One control interval's bookkeeping for the stepped slots ``idx`` (see ``core.step``).
+
+    ``vt, om, pe, qe, delta``: the Simulator's records of the interval, ``(N, R, ng)``;
+    ``jspeed, cur``: its ``j_speed`` and pool state per scenario; ``stopped``: scenarios the
+    engine stopped (diverged);
+    ``lab_tab[cur[b]]`` / ``inf_tab[cur[b]]``: island label of each connected synchronous
+    machine (-1 otherwise) / whether machine g's bus island holds the infinite bus. Slot ``b``
+    is scenario ``b``. ``par``: period, v_collapse, t_collapse, los_deg, n_steps, w_speed,
+    w_disconnect, w_offline, w_voltage, w_instability, allow_reconnect, interval, has_inf_any,
+    speed_lo, speed_hi (pu), t_freq (s; 0 disables the frequency check), agent_death.
+    State arrays are updated in place; outputs are written at row ``b``.
+    """
+    period, v_collapse, t_collapse, los_deg = par[0], par[1], par[2], par[3]
+    n_steps = par[4]
+    w_speed, w_disconnect, w_offline, w_voltage, w_instability = par[5], par[6], par[7], par[8], par[9]
+    allow_reconnect, interval, has_inf_any = par[10] > 0, par[11], par[12] > 0
+    speed_lo, speed_hi, t_freq = par[13], par[14], par[15]
+    agent_death = par[16] > 0
+    R = vt.shape[1]
+    A = machine_slots.shape[0]
+    W = win.shape[3]
+    ng = delta.shape[2]
+    sample = np.empty(R)
+    for i in range(idx.shape[0]):
+        b = idx[i]
+        lab = lab_tab[cur[b]]
+        lab_inf = inf_tab[cur[b]]
+        collapse = False
+        freq = False
+        for a in range(A):
+            g = machine_slots[a]
+            # J_LCA increment (the engine's trapezoidal integral), counted while connected
+            dj = jspeed[b, g] - j_prev[b, a]
+            if not math.isfinite(dj):
+                dj = 0.0
+            else:
+                j_prev[b, a] = jspeed[b, g]
+            if not conn[b, a]:
+                dj = 0.0
+            j_lca[b, a] += dj
+            reward[b, a] = -w_speed * dj
+            # observation window; a non-finite sample repeats the last finite one
+            for c in range(4):
+                last = win[b, a, c, W - 1]
+                for r in range(R):
+                    if c == 0:
+                        v = vt[b, r, g]
+                    elif c == 1:
+                        v = om[b, r, g]
+                    elif c == 2:
+                        v = pe[b, r, g]
+                    else:
+                        v = qe[b, r, g]
+                    if not math.isfinite(v):
+                        v = last
+                    last = v
+                    sample[r] = v
+                if R >= W:
+                    for k in range(W):
+                        win[b, a, c, k] = sample[R - W + k]
+                else:
+                    for k in range(W - R):
+                        win[b, a, c, k] = win[b, a, c, k + R]
+                    for k in range(R):
+                        win[b, a, c, W - R + k] = sample[k]
+                if c == 0:
+                    # ride-through envelope and sustained low voltage, per sample
+                    out = 0.0
+                    ct = collapse_t[b, a]
+                    for r in range(R):
+                        v = sample[r]
+                        if ride_through_sample(v, conn[b, a], under[b, a], over[b, a], under_v, under_t, over_v,
+                                               over_t, period):
+                            out += period
+                        if conn[b, a] and v < v_collapse:
+                            ct += period
+                            if ct >= t_collapse - 1e-9:
+                                collapse = True
+                        else:
+                            ct = 0.0
+                    collapse_t[b, a] = ct
+                    outside[b, a] = out
+                    reward[b, a] -= w_voltage * out
+                elif c == 1 and t_freq > 0.0:
+                    # speed (frequency) beyond the ride-through limits, continuously
+                    ft = freq_t[b, a]
+                    for r in range(R):
+                        if conn[b, a] and (sample[r] < speed_lo or sample[r] > speed_hi):
+                            ft += period
+                            if ft > t_freq + 1e-9:
+                                freq = True
+                        else:
+                            ft = 0.0
+                    freq_t[b, a] = ft
+        # angle separation within islands (the infinite bus counts at angle 0)
+        sep = 0.0
+        finite = True
+        for r in range(R):
+            for g in range(ng):
+                if lab[g] < 0:
+                    continue
+                if not math.isfinite(delta[b, r, g]):
+                    finite = False
+                    continue
+                hi = delta[b, r, g]
+                lo = hi
+                cnt = 0
+                for h in range(ng):
+                    if lab[h] == lab[g] and math.isfinite(delta[b, r, h]):
+                        hi = max(hi, delta[b, r, h])
+                        lo = min(lo, delta[b, r, h])
+                        cnt += 1
+                if lab_inf[g]:
+                    hi = max(hi, 0.0)
+                    lo = min(lo, 0.0)
+                    cnt += 1
+                if cnt >= 2:
+                    sep = max(sep, (hi - lo) * 180.0 / math.pi)
+        if finite or sep > 0.0:
+            sep_deg[b] = sep
+        # agents' angles relative to their island's reference, for the global state
+        for a in range(A):
+            g = machine_slots[a]
+            ref = 0.0
+            cnt = 0
+            if lab[g] >= 0:
+                if not lab_inf[g]:
+                    for h in range(ng):
+                        if lab[h] == lab[g]:
+                            ref += delta[b, R - 1, h]
+                            cnt += 1
+            elif not has_inf_any:
+                for h in range(ng):
+                    if lab[h] >= 0:
+                        ref += delta[b, R - 1, h]
+                        cnt += 1
+            if cnt > 0:
+                ref /= cnt
+            rel = delta[b, R - 1, g] - ref
+            if math.isfinite(rel):
+                angle[b, a] = rel
+        diverged = stopped[b]
+        los = sep_deg[b] > los_deg
+        failure = diverged or los or collapse or freq
+        steps[b] += 1
+        any_alive = False
+        any_trunc = False
+        acting = False
+        for a in range(A):
+            if disc[b, a]:
+                reward[b, a] -= w_disconnect
+            if allow_reconnect and live[b, a] and not conn[b, a]:
+                reward[b, a] -= w_offline * interval
+            t = live[b, a] and (failure or (disc[b, a] and agent_death and not allow_reconnect))
+            if t and failure and conn[b, a]:
+                reward[b, a] -= w_instability
+            tr = live[b, a] and not t and steps[b] >= n_steps
+            term[b, a] = t
+            trunc[b, a] = tr
+            any_trunc = any_trunc or tr
+            alive[b, a] = live[b, a] and not t and not tr
+            any_alive = any_alive or alive[b, a]
+            acting = acting or (alive[b, a] and (conn[b, a] or allow_reconnect))
+        all_off = any_alive and not acting
+        if all_off:                     # only disconnected agents are left and none can reconnect
+            for a in range(A):
+                if alive[b, a]:
+                    term[b, a] = True
+                    alive[b, a] = False
+            any_alive = False
+        done[b] = not any_alive
+        if diverged:
+            verdict[b] = V_DIVERGED
+        elif los:
+            verdict[b] = V_LOS
+        elif collapse:
+            verdict[b] = V_COLLAPSE
+        elif freq:
+            verdict[b] = V_FREQ
+        elif not any_alive:
+            verdict[b] = V_STABLE if any_trunc else V_ALL_OFF
+        else:
+            verdict[b] = V_RUNNING
+
+
+@_jit
+def _agent_obs(win, sn, connected, discrete, setting, params, sizes_p, b, a, since, out, k):
+    """Write agent ``a``'s measured, connection, setting and time channels of slot ``b`` into
+    ``out`` from position ``k``; returns the next position."""
+    W = win.shape[3]
+    for j in range(W):
+        out[k] = (win[b, a, 0, j] - 1.0) / V_SCALE
+        k += 1
+    for j in range(W):
+        out[k] = (win[b, a, 1, j] - 1.0) / W_SCALE
+        k += 1
+    for j in range(W):
+        out[k] = win[b, a, 2, j] / sn[a]
+        k += 1
+    for j in range(W):
+        out[k] = win[b, a, 3, j] / sn[a]
+        k += 1
+    out[k] = 1.0 if connected[b, a] else 0.0
+    k += 1
+    for j in range(sizes_p[a]):
+        if discrete:
+            out[k] = 1.0 if setting[b, a] == j else 0.0
+        else:
+            out[k] = params[b, a, j]
+        k += 1
+    out[k] = since
+    return k + 1
+
+
+@_jit
+def _clip_row(out, k):
+    """Clip ``out[:k]`` to ``[-OBS_CLIP, OBS_CLIP]`` (NaN -> 0) and zero the rest."""
+    for j in range(out.shape[0]):
+        v = out[j]
+        if j >= k:
+            v = 0.0
+        elif not math.isfinite(v):
+            v = 0.0 if math.isnan(v) else (OBS_CLIP if v > 0 else -OBS_CLIP)
+        out[j] = min(max(v, -OBS_CLIP), OBS_CLIP)
+
+
+@_jit
+def _since(steps, t_dist, interval, horizon, b):
+    t = steps[b] * interval
+    return (t - t_dist[b]) / horizon if t >= t_dist[b] else 0.0
+
+
+@_jit
+def build_obs(win, sn, connected, discrete, setting, params, sizes_p, steps, t_dist, interval, horizon,
+              les, emergency, out):
+    """Local observations of every slot into ``out`` (N, A, S_max) (``observation`` module)."""
+    N, A = win.shape[0], win.shape[1]
+    for b in range(N):
+        since = _since(steps, t_dist, interval, horizon, b)
+        ges = 1.0
+        for a in range(A):
+            if not les[b, a]:
+                ges = 0.0
+        for a in range(A):
+            row = out[b, a]
+            k = _agent_obs(win, sn, connected, discrete, setting, params, sizes_p, b, a, since, row, 0)
+            if emergency:
+                for o in range(A):
+                    if o != a:
+                        row[k] = 1.0 if les[b, o] else 0.0
+                        k += 1
+                row[k] = ges
+                k += 1
+            _clip_row(row, k)
+
+
+@_jit
+def build_state(win, sn, connected, discrete, setting, params, sizes_p, steps, t_dist, interval, horizon,
+                les, angle, sep_deg, out):
+    """Global state of every slot into ``out`` (N, state_size) (``observation`` module)."""
+    N, A = win.shape[0], win.shape[1]
+    for b in range(N):
+        since = _since(steps, t_dist, interval, horizon, b)
+        row = out[b]
+        k = 0
+        for a in range(A):
+            k = _agent_obs(win, sn, connected, discrete, setting, params, sizes_p, b, a, since, row, k)
+        ges = 1.0
+        for a in range(A):
+            row[k] = 1.0 if les[b, a] else 0.0
+            if not les[b, a]:
+                ges = 0.0
+            k += 1
+        row[k] = ges
+        k += 1
+        for a in range(A):
+            row[k] = angle[b, a] / math.pi
+            k += 1
+        row[k] = sep_deg[b] / 180.0
+        row[k + 1] = steps[b] * interval / horizon
+        _clip_row(row, k + 2)
+
+
+@_jit
+def decode_discrete(idx, act, mask, alive, K, setting, invalid, disc, reco, kset):
+    """Discrete actions ``act[b, a]`` of slots ``idx`` -> setting, disconnect, reconnect (in place).
+
+    A masked action of a live agent is ignored (``invalid``); ``kset[b, a]`` is the setting
+    to apply (-1: none), also stored in ``setting``.
+    """
+    for i in range(idx.shape[0]):
+        b = idx[i]
+        for a in range(act.shape[1]):
+            x = act[b, a]
+            ok = alive[b, a] and mask[b, a, x] != 0
+            invalid[b, a] = alive[b, a] and not ok
+            if not ok:
+                x = 0
+            kset[b, a] = x - 1 if 1 <= x <= K else -1
+            if kset[b, a] >= 0:
+                setting[b, a] = kset[b, a]
+            disc[b, a] = x == K + 1
+            reco[b, a] = x == K + 2
+
+
+@_jit
+def base_masks(idx, alive, connected, K, allow_reconnect, mask):
+    """Action masks of slots ``idx``: keep always; settings while in the episode and connected
+    (or able to reconnect); disconnect while connected; the reconnect column (if any) cleared
+    (the caller sets it)."""
+    for i in range(idx.shape[0]):
+        b = idx[i]
+        for a in range(alive.shape[1]):
+            for j in range(mask.shape[2]):
+                mask[b, a, j] = 0
+            mask[b, a, 0] = 1
+            if alive[b, a] and (connected[b, a] or allow_reconnect):
+                for j in range(1, K + 1):
+                    mask[b, a, j] = 1
+                if connected[b, a]:
+                    mask[b, a, K + 1] = 1

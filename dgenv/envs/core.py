@@ -1,0 +1,728 @@
+"""Batched episode core shared by the PettingZoo, Gymnasium and vector environments.
+
+:class:`EpisodeCore` runs ``N`` episode slots of one case. It holds one
+:class:`~dgenv.sim.engine.Simulator` of batch ``N`` per operating point present (a scenario's
+load, dispatch and substation strength define a different initialised system, and one
+Simulator holds one system); slot ``b`` of an episode at operating point ``op`` is scenario
+``b`` of that Simulator and is parked (``Simulator.park``) in every other one, so each control
+interval costs one compiled call per operating point in use. Episodes that start while
+others run begin at the Simulator's present time: their disturbances are shifted by it.
+
+Only RL interface code lives here: actions become controller parameter rows and breaker
+events (``set_online``, ``resynchronise``), the engine integrates, and the records become
+observations, rewards and episode ends. The physics stays in ``dgenv.sim``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from ..sim import layout as L
+from ..sim.engine import STEP_CANDIDATES, ST_OK, ST_PARKED, Simulator, choose_step
+from . import _fast
+from .observation import ObservationSpec
+from .reward import RewardWeights, envelope
+from .settings import CONTINUOUS_BOUNDS, SOFC_GAINS, agent_controllers, default_settings, load_settings
+
+ACTION_MODES = ("discrete", "continuous")
+VERDICT_RUNNING, VERDICT_STABLE = "running", "stable"
+VERDICT_LOS, VERDICT_COLLAPSE, VERDICT_DIVERGED = "loss of synchronism", "voltage collapse", "diverged"
+VERDICT_ALL_OFF, VERDICT_FREQ = "all DGs disconnected", "frequency out of range"
+BREAKER_OPEN, BREAKER_CLOSE = 0.5, -0.5     # continuous breaker channel thresholds
+SYNC_DF_HZ, SYNC_DV_PU, SYNC_DPHI_DEG = 0.3, 0.10, 20.0   # IEEE 1547-2018 Table 5, 0-500 kVA
+MAX_SIMULATORS = 32                 # idle Simulators kept for reuse (one per operating point)
+
+
+def _number(name, value, low=None, high=None, integer=False, strict_low=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value):
+        raise ValueError(f"{name}: must be a finite number, got {value!r}")
+    if integer and int(value) != value:
+        raise ValueError(f"{name}: must be an integer, got {value!r}")
+    if low is not None and (value <= low if strict_low else value < low):
+        raise ValueError(f"{name}: must be {'>' if strict_low else '>='} {low}, got {value!r}")
+    if high is not None and value > high:
+        raise ValueError(f"{name}: must be <= {high}, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def _multiple(name, value, base, base_name):
+    k = value / base
+    if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
+        raise ValueError(f"{name} ({value} s) must be a positive multiple of {base_name} ({base} s)")
+    return int(round(k))
+
+
+def resolve_scenarios(scenarios, case: str) -> tuple:
+    """A tuple of :class:`~dgenv.scenarios.Scenario` for ``case`` from the ``scenarios`` argument.
+
+    ``None``: the case's default list (:mod:`dgenv.envs.defaults`); a string: a named set of
+    :mod:`dgenv.scenario_sets` (``get_set(name, case)``, loaded now); a Scenario, its dict, or an
+    iterable of those.
+    """
+    from ..scenarios import Scenario
+    from .defaults import default_scenarios
+
+    if scenarios is None:
+        out = default_scenarios(case)
+    elif isinstance(scenarios, str):
+        from ..scenarios import get_set
+
+        out = tuple(get_set(scenarios, case))
+    elif isinstance(scenarios, (Scenario, dict)):
+        out = (scenarios,)
+    else:
+        try:
+            out = tuple(scenarios)
+        except TypeError:
+            raise ValueError(f"scenarios: expected None, a set name, a Scenario or a list of them, "
+                             f"got {type(scenarios).__name__}") from None
+    res = []
+    for k, s in enumerate(out):
+        if isinstance(s, dict):
+            s = Scenario.from_dict(s)
+        if not isinstance(s, Scenario):
+            raise ValueError(f"scenarios[{k}]: expected a Scenario or its dict, got {type(s).__name__}")
+        if s.case != case:
+            raise ValueError(f"scenarios[{k}] ({s.id}): its case is {s.case!r}, this environment runs {case!r}")
+        res.append(s)
+    if not res:
+        raise ValueError("scenarios: the list is empty")
+    return tuple(res)
+
+
+@dataclass
+class EnvConfig:
+    """Validated options of an environment (the keyword arguments of every constructor).
+
+    Parameters (units): ``control_interval`` s (default 0.02), ``horizon`` s (5.0),
+    ``obs_window`` samples (5), ``obs_sample_period`` s (None: the control interval),
+    ``reconnect_delay`` s (0.1), ``v_collapse`` pu (0.5) held for ``t_collapse`` s (1.0),
+    ``los_deg`` degrees (180). See ``docs/environments.md`` for every option.
+    """
+
+    case: str
+    scenarios: tuple
+    action_mode: str = "discrete"
+    settings: object = None
+    initial_setting: int = 1
+    continuous_bounds: dict = None
+    control_interval: float = 0.02
+    horizon: float = 5.0
+    obs_window: int = 5
+    obs_sample_period: float = None
+    emergency_obs: bool = False
+    allow_reconnect: bool = False
+    reconnect_delay: float = 0.1
+    weights: RewardWeights = None
+    v_collapse: float = 0.5
+    t_collapse: float = 1.0
+    los_deg: float = 180.0
+    f_limits_hz: tuple = (56.5, 62.0)
+    t_freq: float = 0.16
+    agent_death: bool = True
+    dt: float = None
+    num_threads: int = 1
+    record_buses: bool = False
+
+    def __post_init__(self):
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode: must be one of {ACTION_MODES}, got {self.action_mode!r}")
+        self.control_interval = _number("control_interval", self.control_interval, 0.0, 1.0, strict_low=True)
+        self.horizon = _number("horizon", self.horizon, 0.0, strict_low=True)
+        self.n_steps = _multiple("horizon", self.horizon, self.control_interval, "control_interval")
+        self.obs_window = _number("obs_window", self.obs_window, 1, 1000, integer=True)
+        if self.obs_sample_period is None:
+            self.obs_sample_period = self.control_interval
+        self.obs_sample_period = _number("obs_sample_period", self.obs_sample_period, 0.0, strict_low=True)
+        self.samples_per_step = _multiple("control_interval", self.control_interval, self.obs_sample_period,
+                                          "obs_sample_period")
+        for name in ("emergency_obs", "allow_reconnect", "record_buses", "agent_death"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
+        self.reconnect_delay = _number("reconnect_delay", self.reconnect_delay, 0.0)
+        self.v_collapse = _number("v_collapse", self.v_collapse, 0.0, 2.0)
+        self.t_collapse = _number("t_collapse", self.t_collapse, 0.0, strict_low=True)
+        self.los_deg = _number("los_deg", self.los_deg, 0.0, strict_low=True)
+        if self.f_limits_hz is not None:
+            lim = tuple(self.f_limits_hz)
+            if len(lim) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in lim) \
+                    or not 0 < lim[0] < lim[1]:
+                raise ValueError(f"f_limits_hz: must be None or (low, high) Hz with 0 < low < high, got "
+                                 f"{self.f_limits_hz!r}")
+            self.f_limits_hz = (float(lim[0]), float(lim[1]))
+        self.t_freq = _number("t_freq", self.t_freq, 0.0, strict_low=True)
+        self.initial_setting = _number("initial_setting", self.initial_setting, 0, integer=True)
+        self.num_threads = _number("num_threads", self.num_threads, 1, numba.config.NUMBA_NUM_THREADS, integer=True)
+        if self.dt is not None:
+            self.dt = _number("dt", self.dt, 0.0, 0.05, strict_low=True)
+            _multiple("obs_sample_period", self.obs_sample_period, self.dt, "dt")
+        if self.weights is None:
+            self.weights = RewardWeights()
+        bounds = dict(CONTINUOUS_BOUNDS)
+        for model, rows in (self.continuous_bounds or {}).items():
+            if model not in bounds:
+                raise ValueError(f"continuous_bounds: unknown model {model!r} (models: {sorted(bounds)})")
+            names = [r[0] for r in bounds[model]]
+            rows = tuple(tuple(r) for r in rows)
+            if [r[0] for r in rows] != names or any(len(r) != 3 or not (math.isfinite(r[1]) and math.isfinite(r[2])
+                                                                        and r[1] < r[2]) for r in rows):
+                raise ValueError(f"continuous_bounds[{model!r}]: need rows (name, low, high) with low < high "
+                                 f"for {names}")
+            bounds[model] = rows
+        self.bounds = bounds
+
+
+class _Shifted:
+    """A scenario's event actions ``[(t, action), ...]`` moved ``t0`` seconds later (an episode
+    that starts at simulator time ``t0``), in the event protocol of ``Simulator.add_events``."""
+
+    def __init__(self, actions: list, t0: float):
+        self._actions, self.t0 = actions, t0
+
+    def actions(self):
+        return [(t + self.t0, a) for t, a in self._actions] if self.t0 else self._actions
+
+
+def _island_rows(system, cond):
+    """``(lab, bus_lab, lab_inf)`` rows of one network condition, one entry per machine slot.
+
+    ``lab``: island label (a bus index) of each connected synchronous machine, -1 for the
+    others; ``bus_lab``: the label of every machine's bus; ``lab_inf``: whether that island
+    holds the infinite bus.
+    """
+    labels = system.net.components(np.array(cond.line_on, dtype=bool))
+    gen_on = np.array(cond.gen_on, dtype=bool)
+    inf = set(labels[system.infinite_bus].tolist())
+    bus_lab = labels[system.gen_bus].astype(np.int64)
+    lab = np.full(system.ng, -1, dtype=np.int64)
+    sync = np.asarray(system.sync_slots, dtype=int)
+    on = sync[gen_on[sync]]
+    lab[on] = bus_lab[on]
+    lab_inf = np.array([int(v) in inf for v in bus_lab], dtype=bool)
+    return lab, bus_lab, lab_inf
+
+
+class _SimEntry:
+    """One Simulator (one operating point) and what the core keeps about it."""
+
+    def __init__(self, core, op, system):
+        cfg = core.cfg
+        dt = cfg.dt
+        if dt is None:
+            h0 = choose_step(system)
+            dt = next((h for h in STEP_CANDIDATES if h <= h0 + 1e-12 and
+                       abs(cfg.obs_sample_period / h - round(cfg.obs_sample_period / h)) < 1e-9),
+                      STEP_CANDIDATES[-1])
+        every = _multiple("obs_sample_period", cfg.obs_sample_period, dt, "dt")
+        record = "all" if core.record_all else "gens"
+        self.op, self.system = op, system
+        self.sim = Simulator(system, batch=core.n, dt=dt, record=record, record_every=every,
+                             parallel=cfg.num_threads > 1)
+        tr0 = self.sim.trajectory()
+        slots = core.machine_slots
+        self.init = np.stack([tr0.vt[0, 0, slots], tr0.omega[0, 0, slots], tr0.pe[0, 0, slots],
+                              tr0.qe[0, 0, slots]])                                   # (4, A)
+        self.sim.park(None)
+        self.active = np.zeros(core.n, dtype=bool)
+        self.events = {}                  # id(scenario) -> (scenario, its event actions on this system)
+        ng = system.ng
+        self.known = np.zeros(0, dtype=bool)
+        self.lab = np.zeros((0, ng), dtype=np.int64)
+        self.bus_lab = np.zeros((0, ng), dtype=np.int64)
+        self.lab_inf = np.zeros((0, ng), dtype=bool)
+
+    def ensure(self, bs):
+        """Make sure the island rows of the present condition of scenarios ``bs`` are known."""
+        cur = self.sim._cur[bs]
+        if cur.max() >= self.known.size or not self.known[cur].all():
+            self._learn(cur, bs)
+
+    def tables(self, bs):
+        """Island rows (``_island_rows``) of the present condition of scenarios ``bs``:
+        ``(lab, bus_lab, lab_inf)``, ``(len(bs), ng)`` each."""
+        self.ensure(bs)
+        cur = self.sim._cur[bs]
+        return self.lab[cur], self.bus_lab[cur], self.lab_inf[cur]
+
+    def _learn(self, cur, bs):
+        top = int(cur.max()) + 1
+        if top > self.known.size:
+            grow = top - self.known.size
+            ng = self.system.ng
+            self.known = np.concatenate([self.known, np.zeros(grow, dtype=bool)])
+            self.lab = np.concatenate([self.lab, np.full((grow, ng), -1, dtype=np.int64)])
+            self.bus_lab = np.concatenate([self.bus_lab, np.zeros((grow, ng), dtype=np.int64)])
+            self.lab_inf = np.concatenate([self.lab_inf, np.zeros((grow, ng), dtype=bool)])
+        for i in np.flatnonzero(~self.known[cur]):
+            pid = cur[i]
+            if not self.known[pid]:
+                self.lab[pid], self.bus_lab[pid], self.lab_inf[pid] = _island_rows(self.system,
+                                                                                    self.sim._cond[int(bs[i])])
+                self.known[pid] = True
+
+
+class _threads:
+    """Run numba's parallel kernel with ``n`` threads inside the block (then restore)."""
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def __enter__(self):
+        self.prev = numba.get_num_threads()
+        if self.prev != self.n:
+            numba.set_num_threads(self.n)
+
+    def __exit__(self, *exc):
+        if self.prev != self.n:
+            numba.set_num_threads(self.prev)
+
+
+@dataclass
+class StepResult:
+    """Arrays of one step over all ``N`` slots (rows of slots not stepped are zero / False)."""
+
+    rewards: np.ndarray        # (N, A)
+    terminated: np.ndarray     # (N, A) bool
+    truncated: np.ndarray      # (N, A) bool
+    invalid: np.ndarray        # (N, A) bool: a masked or impossible action was ignored
+    outside: np.ndarray        # (N, A) s outside the ride-through envelope in the interval
+    stepped: np.ndarray        # (N,) bool
+
+
+class EpisodeCore:
+    """``n`` episode slots of the case of ``cfg`` (see the module docstring)."""
+
+    def __init__(self, cfg: EnvConfig, n: int):
+        self.cfg, self.n = cfg, int(n)
+        sys0 = cfg.scenarios[0].system()
+        self.system0 = sys0
+        ctrl = agent_controllers(sys0)
+        self.agents = list(ctrl)
+        self.A = A = len(self.agents)
+        self.machine_slots = np.array([ctrl[a][2] for a in self.agents], dtype=int)
+        self.model = [ctrl[a][0] for a in self.agents]
+        self.is_sofc = np.array([m == "SOFC" for m in self.model])
+        case = sys0.case
+        self.sn = np.array([case.find("SOFC" if m == "SOFC" else _machine_model(case, a), a)["Sn"] / case.mva
+                            for a, m in zip(self.agents, self.model)])
+        self.fn = sys0.mach[self.machine_slots, L.M_FN]
+        self.table = default_settings(sys0) if cfg.settings is None else load_settings(cfg.settings, sys0)
+        self.K = self.table.k
+        if cfg.initial_setting >= self.K:
+            raise ValueError(f"initial_setting: must be < the number of settings ({self.K}), got {cfg.initial_setting}")
+        self.rows = [self.table.rows[a] for a in self.agents]
+        self.discrete = cfg.action_mode == "discrete"
+        self.n_actions = self.K + 2 + (1 if cfg.allow_reconnect else 0)
+        self.P = np.array([len(cfg.bounds[m]) for m in self.model])
+        self.Pmax = int(self.P.max())
+        self.lo = np.zeros((A, self.Pmax))
+        self.hi = np.ones((A, self.Pmax))
+        for i, m in enumerate(self.model):
+            for j, (_, lo, hi) in enumerate(cfg.bounds[m]):
+                self.lo[i, j], self.hi[i, j] = lo, hi
+        sizes = {a: (self.K if self.discrete else int(self.P[i])) for i, a in enumerate(self.agents)}
+        self.spec = ObservationSpec(self.agents, sizes, cfg.obs_window, cfg.emergency_obs)
+        self.sizes_p = np.array([sizes[a] for a in self.agents], dtype=np.int64)
+        self.has_inf = len(sys0.infinite_bus) > 0
+        speed = (0.0, 0.0, 0.0) if cfg.f_limits_hz is None else \
+            (cfg.f_limits_hz[0] / case.freq, cfg.f_limits_hz[1] / case.freq, cfg.t_freq)
+        w = cfg.weights
+        self._par = np.array([cfg.obs_sample_period, cfg.v_collapse, cfg.t_collapse, cfg.los_deg, cfg.n_steps,
+                              w.w_speed, w.w_disconnect, w.w_offline, w.w_voltage, w.w_instability,
+                              float(cfg.allow_reconnect), cfg.control_interval, float(self.has_inf),
+                              *speed, float(cfg.agent_death)])      # the constants of _fast.post_step
+        self.sims = OrderedDict()
+        self._alloc()
+
+    # ---------------- state ----------------
+    def _alloc(self):
+        n, A, W = self.n, self.A, self.cfg.obs_window
+        self.entry = [None] * n
+        self.scenario = np.full(n, None, dtype=object)
+        self.t_dist = np.full(n, np.inf)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.done = np.ones(n, dtype=bool)
+        self.alive = np.zeros((n, A), dtype=bool)
+        self.connected = np.zeros((n, A), dtype=bool)
+        self.les = np.zeros((n, A), dtype=bool)
+        self.setting = np.zeros((n, A), dtype=np.int64)
+        self.params = np.zeros((n, A, self.Pmax))
+        self.off_since = np.zeros((n, A))
+        self.j_prev = np.zeros((n, A))
+        self.j_lca = np.zeros((n, A))
+        self.collapse_t = np.zeros((n, A))
+        self.freq_t = np.zeros((n, A))
+        nu, no = _ENVELOPE[0].size, _ENVELOPE[2].size
+        self.under = np.zeros((n, A, nu))
+        self.over = np.zeros((n, A, no))
+        smax = max(self.spec.size.values())
+        self._obs_e = np.zeros((n, A, smax))
+        self._obs_l = np.zeros((n, A, max(self.spec.base_size.values())))
+        self._state = np.zeros((n, self.spec.state_size))
+        self.win = np.zeros((n, A, 4, W))
+        self.angle = np.zeros((n, A))
+        self.sep_deg = np.zeros(n)
+        self.status_text = [""] * n
+        self.verdict = np.full(n, VERDICT_RUNNING, dtype=object)
+        self.mask = np.zeros((n, A, self.n_actions), dtype=np.int8)
+        self.record_all = self.cfg.record_buses or self.cfg.allow_reconnect
+        if self.record_all:
+            self.vbus = np.zeros((n, self.system0.net.nb), dtype=complex)
+            self.omega_all = np.ones((n, self.system0.ng))
+
+    def _entry_for(self, scenario) -> _SimEntry:
+        op = scenario.operating_point
+        e = self.sims.get(op)
+        if e is None:
+            if len(self.sims) >= MAX_SIMULATORS:
+                idle = next((k for k, v in self.sims.items() if not v.active.any()), None)
+                if idle is not None:
+                    del self.sims[idle]
+            e = self.sims[op] = _SimEntry(self, op, scenario.system())
+            if e.system.gen_ids != self.system0.gen_ids:
+                raise ValueError(f"scenario {scenario.id}: its operating point changes the machines of the case")
+        else:
+            self.sims.move_to_end(op)
+        return e
+
+    def reset_slots(self, slots, scenarios) -> None:
+        """Start a new episode of ``scenarios[i]`` in slot ``slots[i]``."""
+        slots = [int(b) for b in slots]
+        cfg = self.cfg
+        by_entry = {}
+        for b, scn in zip(slots, scenarios):
+            e = self._entry_for(scn)
+            old = self.entry[b]
+            if old is not None and old is not e and old.active[b]:
+                old.sim.park([b])
+                old.active[b] = False
+            self.entry[b] = e
+            self.scenario[b] = scn
+            by_entry.setdefault(id(e), (e, []))[1].append(b)
+        for e, bs in by_entry.values():
+            others = e.active.copy()
+            others[bs] = False
+            if not others.any():
+                e.sim.reset(None)
+                idle = np.flatnonzero(~np.isin(np.arange(self.n), bs))
+                if idle.size:
+                    e.sim.park(idle)
+            else:
+                e.sim.reset(bs)
+            e.active[bs] = True
+            t0 = e.sim.t
+            same = {}
+            for b in bs:
+                scn = self.scenario[b]
+                same.setdefault(id(scn), (scn, []))[1].append(b)
+                self.t_dist[b] = scn.t_disturbance if scn.t_disturbance is not None else np.inf
+            for scn, group in same.values():
+                known = e.events.get(id(scn))
+                if known is None or known[0] is not scn:
+                    known = e.events[id(scn)] = (scn, [ta for ev in scn.sim_events(e.system.net)
+                                                       for ta in ev.actions()])
+                if known[1]:
+                    e.sim.add_events([_Shifted(known[1], t0)], scenarios=group)
+            idx = np.array(bs)
+            self.win[idx] = e.init[None, :, :, None].transpose(0, 2, 1, 3)
+        idx = np.array(slots)
+        self.steps[idx] = 0
+        self.done[idx] = False
+        self.alive[idx] = True
+        self.connected[idx] = True
+        self.les[idx] = False
+        self.off_since[idx] = 0.0
+        self.j_prev[idx] = 0.0
+        self.j_lca[idx] = 0.0
+        self.collapse_t[idx] = 0.0
+        self.freq_t[idx] = 0.0
+        self.under[idx] = 0.0
+        self.over[idx] = 0.0
+        self.angle[idx] = 0.0
+        self.sep_deg[idx] = 0.0
+        for b in slots:
+            self.verdict[b] = VERDICT_RUNNING
+            self.status_text[b] = "ok"
+        k0 = cfg.initial_setting
+        self.setting[idx] = k0
+        for e, bs in by_entry.values():
+            bs = np.array(bs)
+            if self.discrete:
+                self._write_settings(e, bs, np.full((len(bs), self.A), k0))
+            else:
+                self.params[bs] = self._params_in_force(e, bs)
+        if self.record_all:
+            for e, bs in by_entry.values():
+                self.vbus[bs] = e.system.pf.v
+                self.omega_all[bs] = 1.0
+        self._update_masks(idx)
+
+    # ---------------- actions ----------------
+    def _write_settings(self, e, bs, k):
+        """Write setting ``k[i, a]`` (>= 0) of agent ``a`` into scenario ``bs[i]`` of ``e``."""
+        sim = e.sim
+        for a in range(self.A):
+            sel = k[:, a] >= 0
+            if not sel.any():
+                continue
+            g = self.machine_slots[a]
+            rows = self.rows[a][k[sel, a]]
+            if self.model[a] == "IEEEST":
+                sim.pss[bs[sel], g, :] = rows
+            else:
+                sim.mach[bs[sel][:, None], g, _SOFC_COLS] = rows
+
+    def _write_params(self, e, bs, x):
+        """Write the scaled parameters ``x`` (``(n, A, Pmax)`` in [-1, 1]) into ``e``."""
+        sim = e.sim
+        val = self.lo + 0.5 * (x + 1.0) * (self.hi - self.lo)
+        for a in range(self.A):
+            g = self.machine_slots[a]
+            v = val[:, a]
+            if self.model[a] == "IEEEST":
+                ks, gamma, sigma = v[:, 0], v[:, 1], v[:, 2]
+                t2 = 1.0 / (sigma * np.sqrt(gamma))
+                t1 = gamma * t2
+                sim.pss[bs[:, None], g, _PSS3_COLS] = np.stack([t1, t2, t1, t2, ks, np.ones_like(ks)], axis=1)
+            else:
+                sim.mach[bs[:, None], g, _SOFC_COLS] = v[:, :4]
+
+    def _params_in_force(self, e, bs):
+        """The controller parameters in force, scaled to [-1, 1] (``(n, A, Pmax)``)."""
+        out = np.zeros((len(bs), self.A, self.Pmax))
+        for a in range(self.A):
+            g = self.machine_slots[a]
+            if self.model[a] == "IEEEST":
+                p = e.sim.pss[bs, g]
+                t1, t2 = p[:, L.P_T1], p[:, L.P_T2]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    gamma = np.where(t2 > 0, t1 / t2, 1.0)
+                    sigma = np.where(t1 * t2 > 0, 1.0 / np.sqrt(t1 * t2), self.hi[a, 2])
+                v = np.stack([p[:, L.P_KS] * p[:, L.P_ON], gamma, sigma], axis=1)
+            else:
+                v = e.sim.mach[bs, g][:, _SOFC_COLS]
+            k = v.shape[1]
+            out[:, a, :k] = np.clip(2.0 * (v - self.lo[a, :k]) / (self.hi[a, :k] - self.lo[a, :k]) - 1.0, -1.0, 1.0)
+        return out
+
+    def _sync_ok(self, e, b: int, a: int) -> bool:
+        """Whether agent ``a`` of slot ``b`` (disconnected) may close its breaker now."""
+        t = self.steps[b] * self.cfg.control_interval
+        if t - self.off_since[b, a] < self.cfg.reconnect_delay - 1e-9:
+            return False
+        if e.sim.status[b] != ST_OK:
+            return False
+        if self.is_sofc[a]:
+            return True
+        from ..sim.models import genrou
+
+        g = int(self.machine_slots[a])
+        lab, bus_lab, lab_inf = (x[0] for x in e.tables(np.array([b])))
+        members = np.flatnonzero(lab == bus_lab[g])
+        has_inf = bool(lab_inf[g])
+        if not has_inf and members.size == 0:
+            return False
+        w_ref = 1.0 if has_inf else float(np.mean(self.omega_all[b, members]))
+        emf, _ = genrou.internal_emf(e.sim.x[b], g, e.sim.mach[b])
+        vb = self.vbus[b, int(e.system.gen_bus[g])]
+        dphi = abs((np.angle(emf) - np.angle(vb) + np.pi) % (2 * np.pi) - np.pi)
+        return (abs(self.win[b, a, 1, -1] - w_ref) * self.fn[a] <= SYNC_DF_HZ
+                and abs(abs(emf) - abs(vb)) <= SYNC_DV_PU and math.degrees(dphi) <= SYNC_DPHI_DEG)
+
+    def _update_masks(self, idx):
+        _fast.base_masks(idx, self.alive, self.connected, self.K, self.cfg.allow_reconnect, self.mask)
+        if self.cfg.allow_reconnect:
+            K = self.K
+            for b in idx:
+                for a in np.flatnonzero(self.alive[b] & ~self.connected[b]):
+                    self.mask[b, a, K + 2] = self._sync_ok(self.entry[b], int(b), int(a))
+
+    def apply_discrete(self, idx, act):
+        """Decode discrete actions ``act`` (``(N, A)`` ints; rows of ``idx`` are read).
+
+        Returns ``(invalid, disconnect, reconnect, setting k or -1)``, each ``(N, A)``.
+        """
+        n, A = self.n, self.A
+        invalid = np.zeros((n, A), dtype=bool)
+        disc = np.zeros((n, A), dtype=bool)
+        reco = np.zeros((n, A), dtype=bool)
+        k = np.full((n, A), -1, dtype=np.int64)
+        _fast.decode_discrete(idx, act, self.mask, self.alive, self.K, self.setting, invalid, disc, reco, k)
+        return invalid, disc, reco, k
+
+    def apply_continuous(self, idx, x):
+        """Decode continuous actions ``x`` (``(N, A, Pmax + 1)``; rows of ``idx`` are read).
+
+        Stores the parameters of live agents; returns ``(invalid, disconnect, reconnect)``.
+        """
+        sel = slice(None) if idx.size == self.n else idx
+        n, A = self.n, self.A
+        live = self.alive[sel]
+        conn = self.connected[sel]
+        brk = x[sel, :, self.Pmax]
+        disc = np.zeros((n, A), dtype=bool)
+        reco = np.zeros((n, A), dtype=bool)
+        invalid = np.zeros((n, A), dtype=bool)
+        disc[sel] = live & conn & (brk > BREAKER_OPEN)
+        want = live & ~conn & (brk < BREAKER_CLOSE)
+        ok = want & self.mask[sel, :, -1].astype(bool) if self.cfg.allow_reconnect else np.zeros_like(want)
+        reco[sel] = ok
+        invalid[sel] = want & ~ok
+        self.params[sel] = np.where(live[:, :, None], x[sel, :, :self.Pmax], self.params[sel])
+        return invalid, disc, reco
+
+    # ---------------- step ----------------
+    def step(self, idx, actions) -> StepResult:
+        """Apply ``actions`` to the live slots ``idx`` and advance them by one control interval.
+
+        ``actions``: discrete ``(N, A)`` ints; continuous ``(N, A, Pmax + 1)`` (parameters in
+        ``[b, a, :P_a]``, the breaker channel in ``[b, a, Pmax]``); only rows ``idx`` are read.
+        Returns a :class:`StepResult` (rows of slots not stepped are zero / False).
+        """
+        cfg, n, A = self.cfg, self.n, self.A
+        idx = np.asarray(idx, dtype=np.int64)
+        sel = slice(None) if idx.size == n else idx          # views instead of copies when all slots step
+        if self.discrete:
+            invalid, disc, reco, k = self.apply_discrete(idx, actions)
+        else:
+            invalid, disc, reco = self.apply_continuous(idx, actions)
+        disc &= self.connected
+        switching = disc.any() or reco.any()
+        groups = self._groups(idx)
+        for e, bs in groups:
+            if self.discrete:
+                kb = k[bs]
+                if (kb >= 0).any():
+                    self._write_settings(e, bs, kb)
+            else:
+                self._write_params(e, bs, self.params[bs])
+            if switching:
+                for a in range(A):
+                    off = bs[disc[bs, a]]
+                    if off.size:
+                        e.sim.set_online(self.agents[a], False, scenarios=off)
+                    on = bs[reco[bs, a]]
+                    if on.size:
+                        if self.is_sofc[a]:
+                            e.sim.resynchronise(self.agents[a], scenarios=on)
+                        e.sim.set_online(self.agents[a], True, scenarios=on)
+        live = self.alive.copy()
+        if switching:
+            self.connected[sel] = (self.connected[sel] & ~disc[sel]) | reco[sel]
+            t_now = self.steps * cfg.control_interval
+            self.off_since[sel] = np.where(disc[sel], t_now[sel, None], self.off_since[sel])
+            self.les[sel] = (self.les[sel] | disc[sel]) & ~reco[sel]
+        reward = np.zeros((n, A))
+        term = np.zeros((n, A), dtype=bool)
+        trunc = np.zeros((n, A), dtype=bool)
+        outside = np.zeros((n, A))
+        verdict = np.zeros(n, dtype=np.int64)
+        done = self.done.copy()
+        ms = self.machine_slots
+        with _threads(cfg.num_threads) if cfg.num_threads > 1 else contextlib.nullcontext():
+            for e, bs in groups:
+                tr = e.sim.advance(cfg.control_interval, keep=False)
+                sim = e.sim
+                e.ensure(bs)
+                stopped = (sim.status != ST_OK) & (sim.status != ST_PARKED)
+                _fast.post_step(bs, tr.vt, tr.omega, tr.pe, tr.qe, tr.delta, sim.j_speed, stopped, sim._cur,
+                                e.lab, e.lab_inf, ms, self.connected, disc, live, self.j_prev, self.j_lca, self.win,
+                                self.under, self.over, self.collapse_t, self.freq_t, self.angle, self.sep_deg,
+                                self.steps, self.alive, *_ENVELOPE, self._par, reward, term, trunc, outside, verdict,
+                                done)
+                if self.record_all:
+                    vb = tr.vphasor[bs, -1]
+                    ok = np.all(np.isfinite(vb), axis=1)
+                    self.vbus[bs[ok]] = vb[ok]
+                    om = tr.omega[bs, -1]
+                    ok = np.all(np.isfinite(om), axis=1)
+                    self.omega_all[bs[ok]] = om[ok]
+        self.done[sel] = done[sel]
+        for b in np.flatnonzero(verdict):
+            self.verdict[b] = _VERDICTS[verdict[b]]
+            if verdict[b] == _fast.V_DIVERGED:
+                self.status_text[b] = self.entry[b].sim.status_text(int(b))
+        ended = idx[done[idx]]
+        for e, bs in self._groups(ended) if ended.size else ():
+            e.sim.park(bs)                      # an ended episode costs nothing until its slot is reset
+            e.active[bs] = False
+        if self.discrete or cfg.allow_reconnect:
+            self._update_masks(idx)
+        stepped = np.zeros(n, dtype=bool)
+        stepped[idx] = True
+        return StepResult(reward, term, trunc, invalid, outside, stepped)
+
+    def _groups(self, idx):
+        """``[(entry, slots), ...]``: the Simulators the slots ``idx`` run in, with their slots."""
+        first = self.entry[idx[0]]
+        if len(self.sims) == 1 or all(self.entry[b] is first for b in idx):
+            return [(first, idx)]
+        out = {}
+        for b in idx:
+            out.setdefault(id(self.entry[b]), (self.entry[b], []))[1].append(b)
+        return [(e, np.array(p, dtype=np.int64)) for e, p in out.values()]
+
+    # ---------------- observations ----------------
+    def local_obs(self, emergency: bool = None) -> np.ndarray:
+        """Local observations of all slots, ``(N, A, S_max)`` float32 (agent ``a``'s vector is
+        ``[:, a, :spec.size[agent]]``; the rest is zero padding). ``emergency`` (default: the
+        ``emergency_obs`` option) includes the LES/GES channels."""
+        cfg = self.cfg
+        emergency = cfg.emergency_obs if emergency is None else emergency
+        out = self._obs_e if emergency else self._obs_l
+        _fast.build_obs(self.win, self.sn, self.connected, self.discrete, self.setting, self.params, self.sizes_p,
+                        self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, emergency, out)
+        return out.astype(np.float32)
+
+    def state_obs(self) -> np.ndarray:
+        """Global state of all slots, ``(N, state_size)`` float32 (``observation`` module)."""
+        cfg = self.cfg
+        _fast.build_state(self.win, self.sn, self.connected, self.discrete, self.setting, self.params, self.sizes_p,
+                          self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, self.angle,
+                          self.sep_deg, self._state)
+        return self._state.astype(np.float32)
+
+    def infos(self, b: int, invalid=None, outside=None) -> list:
+        """The ``infos`` entries of every agent of slot ``b`` (``docs/environments.md``)."""
+        A = self.A
+        j = self.j_lca[b].tolist()
+        les = self.les[b].tolist()
+        conn = self.connected[b].tolist()
+        setting = self.setting[b].tolist()
+        inv = [False] * A if invalid is None else invalid.tolist()
+        out_s = [0.0] * A if outside is None else outside.tolist()
+        ges = all(les)
+        common = {"verdict": self.verdict[b], "max_sep_deg": float(self.sep_deg[b]), "ges": ges,
+                  "t": float(self.steps[b] * self.cfg.control_interval), "scenario": self.scenario[b]}
+        if self.verdict[b] == VERDICT_DIVERGED:
+            common["detail"] = self.status_text[b]
+        res = []
+        for a in range(A):
+            d = {"j_lca": j[a], "les": les[a], "connected": conn[a], "setting": setting[a],
+                 "outside_envelope_s": out_s[a], "invalid_action": inv[a], **common}
+            if self.discrete:
+                d["action_mask"] = self.mask[b, a].copy()
+            res.append(d)
+        return res
+
+
+_SOFC_COLS = [L.COLUMNS["SOFC"][f] for f in SOFC_GAINS]
+_ENVELOPE = envelope()
+_VERDICTS = {_fast.V_RUNNING: VERDICT_RUNNING, _fast.V_STABLE: VERDICT_STABLE, _fast.V_LOS: VERDICT_LOS,
+             _fast.V_COLLAPSE: VERDICT_COLLAPSE, _fast.V_DIVERGED: VERDICT_DIVERGED, _fast.V_ALL_OFF: VERDICT_ALL_OFF,
+             _fast.V_FREQ: VERDICT_FREQ}
+_PSS3_COLS = [L.P_T1, L.P_T2, L.P_T3, L.P_T4, L.P_KS, L.P_ON]
+
+
+def _machine_model(case, gid) -> str:
+    for m in ("GENROU", "GENCLS"):
+        if any(r["idx"] == gid for r in case.records(m)):
+            return m
+    raise KeyError(f"machine {gid!r} not in case {case.name}")

@@ -1,0 +1,143 @@
+"""``dgenv play ENV --policy NAME --scenario ID --out FILE.gif``: record one episode as a GIF.
+
+``ENV`` names an environment by case (``ieee37_3mt``), PettingZoo module (``ieee37_3mt_v0``) or
+Gymnasium id (``dgenv/IEEE37-3MT-v0``). Policies:
+
+- ``keep``: every agent keeps its setting (action 0; in continuous mode the parameters in force
+  and a closed breaker);
+- ``random``: uniformly random legal actions (seeded by ``--seed``);
+- ``setting:K``: every agent applies setting ``K`` of its table at the first step, then keeps it;
+- ``MODULE:CALLABLE``: a function ``f(env, obs, infos) -> {agent: action}`` imported from a module.
+
+``--scenario`` is a scenario id of the environment's list (or of a shipped set, ``case/set/key``)
+or its index in the list; without it the scenario is drawn with ``--seed``. A frame is drawn
+every ``--every`` control intervals and at the end; the GIF plays at ``--fps`` frames per second
+and is written atomically.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import tempfile
+
+import numpy as np
+
+
+def _policy(name: str, env, seed: int):
+    core = env.core
+    if name == "keep":
+        def act(obs, infos):
+            if core.discrete:
+                return {a: 0 for a in env.agents}
+            index = {a: i for i, a in enumerate(env.possible_agents)}
+            return {a: np.append(core.params[0, index[a], :int(core.P[index[a]])], 0.0) for a in env.agents}
+        return act
+    if name == "random":
+        for i, a in enumerate(env.possible_agents):
+            env.action_space(a).seed(seed + i)
+
+        def act(obs, infos):
+            if core.discrete:
+                return {a: int(env.action_space(a).sample(infos[a]["action_mask"])) for a in env.agents}
+            return {a: env.action_space(a).sample() for a in env.agents}
+        return act
+    if name.startswith("setting:"):
+        if not core.discrete:
+            raise ValueError(f"--policy {name}: settings need the discrete action mode")
+        try:
+            k = int(name.split(":", 1)[1])
+        except ValueError:
+            raise ValueError(f"--policy {name}: expected setting:K with an integer K") from None
+        if not 0 <= k < core.K:
+            raise ValueError(f"--policy {name}: K must be in 0..{core.K - 1}")
+        state = {"first": True}
+
+        def act(obs, infos):
+            first, state["first"] = state["first"], False
+            return {a: (k + 1 if first else 0) for a in env.agents}
+        return act
+    if ":" in name:
+        mod, _, fn = name.partition(":")
+        try:
+            f = getattr(importlib.import_module(mod), fn)
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"--policy {name}: cannot import {fn!r} from {mod!r} ({exc})") from None
+        return lambda obs, infos: f(env, obs, infos)
+    raise ValueError(f"--policy {name!r}: expected keep, random, setting:K or MODULE:CALLABLE")
+
+
+def play(env_name: str, policy: str = "keep", scenario=None, out: str = "episode.gif", seed: int = 0,
+         every: int = 5, fps: float = 10.0, **env_options) -> dict:
+    """Run one episode of ``env_name`` under ``policy`` and write it to the GIF ``out``.
+
+    Returns a summary: the scenario id, steps, frames, verdict, each agent's return and J_LCA.
+    ``env_options`` go to the environment (e.g. ``action_mode="continuous"``).
+    """
+    from PIL import Image
+
+    from . import make_parallel
+
+    if not isinstance(every, int) or every < 1:
+        raise ValueError(f"every: must be a positive integer, got {every!r}")
+    if not fps > 0:
+        raise ValueError(f"fps: must be > 0, got {fps!r}")
+    env = make_parallel(env_name, render_mode="rgb_array", **env_options)
+    options = {}
+    if scenario is not None:
+        options["scenario"] = int(scenario) if isinstance(scenario, str) and scenario.isdigit() else scenario
+    obs, infos = env.reset(seed=seed, options=options)
+    act = _policy(policy, env, seed)
+    frames = [env.render()]
+    returns = {a: 0.0 for a in env.possible_agents}
+    last = infos
+    steps = 0
+    while env.agents:
+        obs, rew, term, trunc, infos = env.step(act(obs, infos))
+        steps += 1
+        for a, r in rew.items():
+            returns[a] += r
+        last = {**last, **infos}
+        if steps % every == 0 or not env.agents:
+            frames.append(env.render())
+    images = [Image.fromarray(f) for f in frames]
+    directory = os.path.dirname(os.path.abspath(out)) or "."
+    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".gif.tmp")
+    os.close(fd)
+    try:
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+    finally:
+        env.close()
+    any_info = next(iter(last.values()))
+    return {"env": env.metadata["name"], "scenario": env.scenario.id, "policy": policy, "steps": steps,
+            "frames": len(frames), "verdict": any_info["verdict"], "returns": returns,
+            "j_lca": {a: last[a]["j_lca"] for a in env.possible_agents}, "out": out}
+
+
+def cmd_play(args) -> int:
+    """The ``dgenv play`` command (see :func:`add_cli`)."""
+    summary = play(args.env, policy=args.policy, scenario=args.scenario, out=args.out, seed=args.seed,
+                   every=args.every, fps=args.fps, action_mode=args.action_mode)
+    rets = ", ".join(f"{a} {r:.3f}" for a, r in summary["returns"].items())
+    print(f"{summary['env']} {summary['scenario']} ({summary['policy']}): {summary['steps']} steps, "
+          f"{summary['verdict']}; returns {rets}; wrote {summary['out']} ({summary['frames']} frames)")
+    return 0
+
+
+def add_cli(subparsers) -> None:
+    """Register ``dgenv play`` on an ``argparse`` subparsers object."""
+    p = subparsers.add_parser("play", help="record one environment episode as a GIF")
+    p.add_argument("env", help="environment: case, PettingZoo module or Gymnasium id (e.g. ieee37_3mt_v0)")
+    p.add_argument("--policy", default="keep", help="keep, random, setting:K or MODULE:CALLABLE (default keep)")
+    p.add_argument("--scenario", default=None, help="scenario id or index in the environment's list")
+    p.add_argument("--out", required=True, help="GIF file to write")
+    p.add_argument("--seed", type=int, default=0, help="seed of the scenario draw and the random policy")
+    p.add_argument("--every", type=int, default=5, help="draw a frame every this many control intervals")
+    p.add_argument("--fps", type=float, default=10.0, help="GIF frames per second")
+    p.add_argument("--action-mode", default="discrete", choices=("discrete", "continuous"))
+    p.set_defaults(func=cmd_play)

@@ -1,0 +1,71 @@
+"""Rewards, penalties and the IEEE 1547-2018 voltage ride-through envelope.
+
+Reward of agent ``i`` for one control interval ``[t, t + T]``::
+
+    r_i = - w_speed * (J_LCA,i(t + T) - J_LCA,i(t))          while its DG is connected
+          - w_disconnect                                    in the interval it disconnects
+          - w_offline * T                                   per interval spent disconnected
+          - w_voltage * (time outside the ride-through envelope in the interval, s)
+          - w_instability                                   when the episode ends by loss of
+                                                            synchronism, voltage collapse or
+                                                            divergence (every agent still in it)
+
+``J_LCA,i = integral (omega_i - 1)^2 dt`` is dissertation eq. 4.7 (pu^2 s), integrated by the
+engine at every step (``Simulator.j_speed``, trapezoidal). The default ``w_speed = 1e4`` reads
+it in percent^2 s, so that a cleared feeder fault gives terms of order 0.1-1 and the penalties
+below are comparable. Defaults: ``w_speed 1e4``, ``w_disconnect 1``, ``w_offline 1`` per second
+(only matters with reconnection allowed; otherwise a disconnected agent leaves the episode),
+``w_voltage 10`` per second, ``w_instability 10``.
+
+**Ride-through envelope** (:func:`envelope`; evaluated by ``_fast.ride_through_sample``): IEEE Std
+1547-2018, abnormal operating performance **Category II**, Table 15 (voltage ride-through requirements) with the default
+clearing times of Table 14 for the bands where Table 15 requires no ride-through. A sample is
+*outside the envelope* when the terminal voltage has been continuously
+
+- below 0.45 pu for more than 0.16 s (Table 15: 0.30-0.45 pu permissive operation 0.16 s;
+  below 0.30 pu cease to energise; Table 14 UV2 0.45 pu / 0.16 s),
+- below 0.65 pu for more than 0.32 s (0.45-0.65 pu permissive operation 0.32 s),
+- below v for more than ``3 + 8.7 (v - 0.65)`` s, for v = 0.66, 0.67 ... 0.88 pu (0.65-0.88 pu
+  mandatory operation, linear from 3 s at 0.65 pu to 5 s at 0.88 pu; evaluated on a 0.01 pu
+  grid, so the envelope is met up to 0.09 s late),
+- above 1.10 pu for more than 1 s, above 1.15 pu for more than 0.5 s, above 1.175 pu for
+  more than 0.2 s (Table 15, permissive operation), above 1.20 pu for more than 0.16 s
+  (cease to energise; Table 14 OV2 1.20 pu / 0.16 s).
+
+Times are counted in samples of the observation window (``obs_sample_period``): a sample
+beyond a threshold adds one period to that threshold's counter, a sample inside resets it.
+Only connected DGs are assessed (a disconnected DG has nothing to ride through).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_UNDER = [(0.45, 0.16), (0.65, 0.32)] + [(round(v, 2), 3.0 + 8.7 * (round(v, 2) - 0.65))
+                                         for v in np.arange(0.66, 0.8801, 0.01)]
+_OVER = [(1.10, 1.0), (1.15, 0.5), (1.175, 0.2), (1.20, 0.16)]
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Reward weights (see the module docstring); all must be finite and >= 0."""
+
+    w_speed: float = 1e4
+    w_disconnect: float = 1.0
+    w_offline: float = 1.0
+    w_voltage: float = 10.0
+    w_instability: float = 10.0
+
+    def __post_init__(self):
+        for name in self.__dataclass_fields__:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"{name}: must be a finite number >= 0, got {v!r}")
+
+
+def envelope() -> tuple:
+    """``(under_v, under_t, over_v, over_t)``: thresholds (pu) and allowed times (s), as arrays."""
+    return (np.array([v for v, _ in _UNDER]), np.array([t for _, t in _UNDER]),
+            np.array([v for v, _ in _OVER]), np.array([t for _, t in _OVER]))
