@@ -65,3 +65,19 @@ def test_section_3_4_5_smoke(tmp_path):
     assert res["PSO (linearised)"]["min_damping"] > res["no PSS"]["min_damping"]
     assert res["no PSS"]["J"] > 0 and res["GPSO (nonlinear)"]["J"] > 0
     assert (tmp_path / "fig_3_21_speeds.png").stat().st_size > 0 and "Fig. 3.21" in (tmp_path / "report.md").read_text()
+
+
+def test_table_4_9(tmp_path):
+    """The main job: the reference MAS on faults A-N; the CSV keeps the reference columns."""
+    import csv
+
+    assert main(["reproduce", "table-4.9", "--out", str(tmp_path)]) == 0
+    with open(tmp_path / "table_4_9.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    with open("dgenv/scenario_sets/table_4_8_4_9.csv") as fh:
+        ref_cols = next(csv.reader(fh))
+    assert len(rows) == 14 and set(ref_cols) <= set(rows[0]) and "ours_j_lca1" in rows[0]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["findings"]["fault A: every J_LCA below 1e-3 and no LES"]
+    assert summary["findings"]["J grows with the clearing time (4-5 fault, 100-200 ms, every agent)"]
+    assert (tmp_path / "fig_4_35.png").stat().st_size > 0 and "Table 4.9" in (tmp_path / "report.md").read_text()

@@ -255,12 +255,15 @@ class GPSOProblem:
     a prepared :class:`~dgenv.sim.system.DynamicSystem` to use instead of the scenarios'
     operating point (e.g. a case with controllers added); its case name must match.
     ``speed_reference``, ``angle_reference``: the index's deviations
-    (:func:`dgenv.metrics.performance_index`).
+    (:func:`dgenv.metrics.performance_index`). ``base_settings``: ``{model: {idx: {field:
+    value}}}`` applied to every particle before its own parameters (the other DGs' settings
+    when one DG is designed given the others', section 3.5.3).
     """
 
     def __init__(self, scenarios, designs, *, index: str = "eq4.1", alpha: float = 1.0, beta: float = 1.0,
                  index_gens=None, constraints: GuidedConstraints = None, t_end: float = 5.0, chunk: float = 0.05,
-                 dt: float = None, system=None, speed_reference: str = "nominal", angle_reference="auto"):
+                 dt: float = None, system=None, speed_reference: str = "nominal", angle_reference="auto",
+                 base_settings: dict = None):
         scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
         if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
             raise ValueError("scenarios: need one or more dgenv.scenarios.Scenario objects")
@@ -285,6 +288,7 @@ class GPSOProblem:
         designed = tuple(dict.fromkeys(d.gen for d in self.designs))
         self.index, self.alpha, self.beta = index, float(alpha), float(beta)
         self.speed_reference, self.angle_reference = speed_reference, angle_reference
+        self.base_settings = base_settings or {}
         self.index_gens = tuple(index_gens) if index_gens else designed
         t_clear = max((s.t_cleared or 0.0) - (s.t_disturbance or 0.0) for s in scenarios)
         self.constraints = constraints if constraints is not None else GuidedConstraints.default(t_clear)
@@ -313,6 +317,7 @@ class GPSOProblem:
                 raise ValueError(f"X: expected {self.n_dims} columns ({self.names}), got shape {X.shape}")
         n, nd = (1 if X is None else len(X)), len(self.scenarios)
         sim = Simulator(self.system, batch=n * nd, dt=self.dt, record="gens")
+        apply_settings(sim, self.base_settings)
         col = 0
         for d in self.designs if X is not None else ():
             k = len(d.names)

@@ -1,0 +1,91 @@
+"""Global control agent (GCA): dissertation section 3.5.3, Figs. 3.26-3.27, Appendix E.
+
+On a local emergency signal (LES) the GCA designs, by GPSO (:mod:`dgenv.baselines.gpso`), the
+controller of the DG that sent it for that disturbance, with the other DGs at the settings
+stored for it; when every DG sent its LES (the global emergency signal, GES) it tunes all
+controllers jointly. It pushes the new settings into the local databases, and the DGs are
+restored (reconnected) by the environment's reconnection rules in later episodes.
+
+The GCA learns between episodes: a GPSO design is hundreds of simulations, which the
+dissertation also ran off-line between its PAT runs (Appendix E asks the operator, then runs
+``con_pso`` and ``load_con``). Extension, documented: besides LES, a local agent's report that it
+found no stored controller for a classified disturbance also triggers a design, so that the
+self-learning loop is visible on a feeder whose DGs ride through without disconnecting.
+
+The disturbance the GCA designs for is its system-wide record of the event (the scenario's
+fault: line, type, clearing), not a local agent's guess; the local classifiers are retrained on
+it when one of them failed to recognise it (:meth:`GlobalControlAgent.retrain`).
+"""
+
+from __future__ import annotations
+
+from dgenv.baselines.controller_db import ControllerDB
+from dgenv.baselines.gpso import GPSOProblem, PSSDesign, _controller_of, design
+from dgenv.scenarios import Scenario
+
+
+def design_scenario(scenario: Scenario) -> Scenario:
+    """The scenario the GCA designs on: the recorded disturbances at the nominal operating
+    point of the case's DG dispatch, with the load changes it saw (the scenario itself)."""
+    return Scenario(f"gca/{scenario.id}", scenario.case, scenario.disturbances, scenario.load_scale,
+                    scenario.dispatch_scale, scenario.substation_x_scale)
+
+
+class GlobalControlAgent:
+    """The GCA of one case: its database (shared with the local agents), GPSO settings."""
+
+    def __init__(self, case: str, database: ControllerDB, *, db_path=None, n_particles: int = 20,
+                 max_iter: int = 10, stall_iter: int = 4, seed: int = 0, learn_unknown: bool = True):
+        self.case, self.db, self.db_path = case, database, db_path
+        self.swarm = dict(n_particles=n_particles, max_iter=max_iter, stall_iter=stall_iter, seed=seed)
+        self.learn_unknown = learn_unknown
+        self.history = []
+
+    def needs(self, reports: dict, les: dict) -> tuple:
+        """``(agents to design, ges)`` from the local agents' reports and LES flags."""
+        agents = sorted(reports)
+        ges = bool(agents) and all(les.get(a, False) for a in agents)
+        if ges:
+            return agents, True
+        need = [a for a in agents if les.get(a, False) or (self.learn_unknown and reports[a].get("unknown"))]
+        return need, False
+
+    def learn(self, scenario: Scenario, reports: dict, les: dict) -> dict:
+        """Design after an episode; returns the record of what was done (also kept in ``history``)."""
+        need, ges = self.needs(reports, les)
+        fc = scenario.fault_class
+        rec = {"scenario": scenario.id, "designed": need, "ges": ges, "fault_class": fc, "J": None}
+        if not need or fc is None:
+            rec["action"] = "nothing to learn" if fc is not None else "no fault to design for"
+            self.history.append(rec)
+            return rec
+        line, code = (fc[0], fc[1]), int(fc[2])
+        scn = design_scenario(scenario)
+        from dgenv.scenarios import system_for
+
+        case = system_for(*scn.operating_point).case
+        others = [a for a in reports if a not in need]
+        base = {}
+        for a in others:
+            hit = self.db.lookup(a, line, code)
+            if hit is not None:
+                base.setdefault("IEEEST", {})[_controller_of(case, "IEEEST", a)] = hit[0]
+        problem = GPSOProblem(scn, [PSSDesign(a, form="3") for a in need], base_settings=base,
+                              angle_reference="coi")
+        res = design(problem, **self.swarm)
+        rec["J"], rec["J_before"] = res.J, res.baseline["J"]
+        if res.feasible:
+            gens = {a: res.settings["IEEEST"][_controller_of(case, "IEEEST", a)] for a in need}
+            entry = self.db.entries.get(f"{line[0]}-{line[1]}/{code}")
+            merged = dict(entry["gens"]) if entry else {}
+            merged.update(gens)
+            self.db.put(line, code, merged, res.J, {"method": "gca-gpso", "scenario": scn.to_dict(),
+                                                    "designed": need, "ges": ges, **self.swarm,
+                                                    "generations": res.pso["iterations"]})
+            rec["action"] = f"designed {', '.join(need)} for {line[0]}-{line[1]} code {code}"
+            if self.db_path:
+                self.db.save(self.db_path)
+        else:
+            rec["action"] = "GPSO found no feasible setting"
+        self.history.append(rec)
+        return rec

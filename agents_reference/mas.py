@@ -1,0 +1,113 @@
+"""The dissertation's multi-agent system as a policy in the PettingZoo environments.
+
+:class:`MASPolicy` holds one :class:`~agents_reference.local_agent.LocalControlAgent` per DG
+and the :class:`~agents_reference.global_agent.GlobalControlAgent`. ``policy(obs, infos)``
+maps the parallel environment's observations to actions, each LCA seeing only its own
+observation; :meth:`MASPolicy.end_episode` hands the LCAs' reports and the LES flags to the GCA,
+which learns between episodes. :func:`mas_env` builds the environment the agents need
+(continuous actions; every terminal-voltage sample at the simulator's step in the observation;
+the LES/GES channels on).
+
+Table 4.8's "agent lacks a stored controller" is the scenario's ``missing_controllers``: for
+that episode those DGs read the database without their own entries (:class:`DatabaseView`).
+"""
+
+from __future__ import annotations
+
+
+from dgenv.baselines.controller_db import ControllerDB
+from dgenv.envs.observation import W_SCALE
+
+from .global_agent import GlobalControlAgent
+from .local_agent import LCAConfig, LocalControlAgent
+
+SHIPPED_DB = {"ieee37_3mt": "controller_db_ieee37_3mt.json"}
+
+
+class DatabaseView:
+    """The local database as DG ``gen`` sees it, with the entries of ``hidden`` DGs removed."""
+
+    def __init__(self, db: ControllerDB, hidden=()):
+        self.db, self.hidden = db, set(hidden)
+
+    def lookup(self, gen, line, code):
+        return None if gen in self.hidden else self.db.lookup(gen, line, code)
+
+
+def shipped_database(case: str) -> ControllerDB:
+    """The controller database shipped for ``case`` (``dgenv/data``)."""
+    from dgenv.baselines.classifier import DATA_DIR
+
+    if case not in SHIPPED_DB:
+        raise ValueError(f"case: no shipped controller database for {case!r} (have {sorted(SHIPPED_DB)})")
+    return ControllerDB.load(DATA_DIR / SHIPPED_DB[case])
+
+
+def mas_env(case: str, scenarios=None, **options):
+    """The parallel environment of ``case`` set up for the reference agents."""
+    from dgenv.envs import make_parallel
+    from dgenv.scenarios import system_for
+    from dgenv.sim.engine import Simulator
+
+    dt = options.pop("dt", None) or Simulator(system_for(case), record="none").dt
+    interval = options.pop("control_interval", 0.02)
+    n = int(round(interval / dt))
+    return make_parallel(case, scenarios=scenarios, action_mode="continuous", obs_window=n, obs_sample_period=dt,
+                         dt=dt, control_interval=interval, emergency_obs=True, **options)
+
+
+class MASPolicy:
+    """Local agents plus the global agent; call :meth:`reset` at every episode start."""
+
+    def __init__(self, env, database: ControllerDB, classifiers: dict, *, config: LCAConfig = LCAConfig(),
+                 gca: GlobalControlAgent = None):
+        self.env, self.db, self.cfg = env, database, config
+        self.case = env.unwrapped.cfg.case
+        self.classifiers = classifiers
+        self.gca = gca
+        self.lcas = {}
+        self.scenario = None
+
+    def _bounds(self, agent):
+        return self.env.unwrapped.cfg.bounds["IEEEST"]
+
+    def reset(self, scenario) -> None:
+        cfg = self.env.unwrapped.cfg
+        view = DatabaseView(self.db, scenario.missing_controllers)
+        self.scenario = scenario
+        self.lcas = {a: LocalControlAgent(a, view, self.classifiers[a], self._bounds(a), cfg.obs_window,
+                                          cfg.obs_sample_period, self.cfg) for a in self.env.possible_agents}
+
+    def __call__(self, obs: dict, infos: dict) -> dict:
+        return {a: self.lcas[a].act(obs[a], float(infos[a]["t"])) for a in obs}
+
+    def end_episode(self, infos: dict) -> dict:
+        reports = {a: lca.report() for a, lca in self.lcas.items()}
+        les = {a: bool(infos.get(a, {}).get("les", False)) for a in self.lcas}
+        learned = self.gca.learn(self.scenario, reports, les) if self.gca is not None else None
+        return {"reports": reports, "les": les, "learned": learned}
+
+
+def run_episode(env, policy: MASPolicy, scenario, seed: int = 0) -> dict:
+    """One episode of ``scenario`` (a Scenario of the env's list) under ``policy``: J_LCA and
+    verdict per agent, the local agents' reports, the LES flags, what the GCA learned, and the
+    speed deviation (pu) each agent saw at the end of every control interval."""
+    obs, infos = env.reset(seed=seed, options={"scenario": scenario})
+    policy.reset(infos[env.possible_agents[0]]["scenario"])
+    last = dict(infos)
+    w = env.unwrapped.cfg.obs_window
+    t, dw = [0.0], [[0.0] * len(env.possible_agents)]
+    while env.agents:
+        obs, rewards, term, trunc, infos = env.step(policy(obs, infos))
+        last.update(infos)
+        t.append(float(last[env.possible_agents[0]]["t"]))
+        dw.append([float(obs[a][2 * w - 1]) * W_SCALE if a in obs else float("nan") for a in env.possible_agents])
+    out = policy.end_episode(last)
+    out["t"], out["speed_dev"] = t, dw
+    out["j_lca"] = {a: float(last[a]["j_lca"]) for a in env.possible_agents}
+    out["verdict"] = {a: last[a]["verdict"] for a in env.possible_agents}
+    out["scenario"] = last[env.possible_agents[0]]["scenario"].id
+    return out
+
+
+__all__ = ["DatabaseView", "MASPolicy", "mas_env", "run_episode", "shipped_database"]

@@ -1,0 +1,569 @@
+"""``dgenv benchmark``: every policy on the same frozen scenarios, with one table of metrics.
+
+:func:`run_benchmark` runs each policy over the scenarios of a frozen set
+(:func:`dgenv.scenarios.get_set`, ``test`` by default) of one environment's case, one episode per
+scenario, and writes:
+
+- ``DIR/per_episode.csv``: one row per (policy, scenario);
+- ``DIR/benchmark.csv``: one row per policy (the metrics below);
+- ``DIR/report.md``: the same as a markdown table, with these definitions;
+- ``DIR/benchmark.png``: bar charts of mean J_LCA and stable share with their 95 % intervals.
+
+Policies (``--policies``, comma separated):
+
+=================  ============================================================================
+``no-pss``         discrete mode, every agent applies setting 0 ("PSS off", action 1) at every
+                   interval (for a fuel cell setting 0 is its slow gains, see
+                   :mod:`dgenv.envs.settings`)
+``fixed-pss``      discrete mode, action 0 ("keep") at every interval: the case's own controller
+                   (``initial_setting`` 1) throughout, no disconnection
+``ieee1547-trip``  discrete mode, the case's own controller, and each DG's breaker opened from its
+                   own observation by the voltage trip rules of :class:`IEEE1547Trip`
+``mas``            the reference multi-agent system (``agents_reference``: local agents with the
+                   shipped classifiers and controller database, no global-agent learning between
+                   episodes) in its own continuous-mode environment (:func:`agents_reference.mas_env`)
+                   on the same scenarios
+``random``         discrete mode, a uniformly drawn legal action per agent and interval (the
+                   action mask), seeded per episode from ``seed`` and the scenario's index
+``ppo:PATH``       a Stable-Baselines3 model (``model.zip``, :func:`load_learned`) trained by
+                   ``train/ppo_shared.py`` (one policy applied to every agent's observation) or
+                   ``train/ppo_central.py`` / ``train/sac_continuous.py`` (one policy on the global
+                   state); deterministic actions; its ``policy.json`` sidecar, when present, gives
+                   its kind and action mode
+=================  ============================================================================
+
+The discrete policies run in ``make_parallel(case, scenarios=..., agent_death=False)`` with
+every other option at its default (the options the shipped PPO was trained with); a learned
+model whose observation or action space differs raises ``ValueError``.
+
+Metrics per episode (``per_episode.csv``) and per policy (``benchmark.csv``):
+
+- ``j_lca``: the episode's J_LCA summed over the DGs, ``sum_i integral (omega_i - 1)^2 dt`` while
+  connected (pu^2 s; the environment's ``infos[agent]["j_lca"]`` at the episode's end). An
+  episode that fails early stops accumulating, so a failure can have a *small* J_LCA: read it
+  together with the stable share. Per policy: the mean and a 95 % percentile-bootstrap interval
+  of the mean (2,000 resamples, seeded).
+- ``stable``: the verdict at the end is ``"stable"`` (the horizon reached with no failure). Per
+  policy: the share and its 95 % Wilson interval.
+- ``online``: DGs whose breaker is closed at the end / DGs. Per policy: the share over all DGs of
+  all episodes.
+- ``les``: DGs that raised their local emergency signal (a disconnection) in the episode. Per
+  policy: the total and the mean per episode.
+- ``ens_kwh``: energy not served, kWh: ``sum_i P0_i * T_off,i``, where ``P0_i`` is DG ``i``'s real
+  power at the start of the episode (MW, from its observation's ``p`` channel times its rating)
+  and ``T_off,i`` the time from its disconnection to the horizon; when the episode fails
+  (a verdict other than ``"stable"`` or ``"all DGs disconnected"``) at ``t_f``, every DG still
+  connected counts as lost from ``t_f`` to the horizon (the feeder's protection would clear a
+  collapsed or out-of-step system). The loads stay supplied by the substation in these feeders
+  (``docs/environments.md``, "Disconnection"), so this is the DG energy the feeder had to import
+  instead, not load shed.
+- ``decision_ms``: wall time of the policy's call per control interval (all agents together), ms.
+- ``v_min_pu``: the lowest terminal voltage any connected DG saw in its observation, pu.
+- ``reward``: the environment's reward summed over the agents and the episode.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .envs.observation import V_SCALE
+
+BUILTIN_POLICIES = ("no-pss", "fixed-pss", "ieee1547-trip", "mas", "random")
+LEARNED_PREFIX = "ppo:"
+DEFAULT_POLICIES = "no-pss,fixed-pss,ieee1547-trip,mas,random"
+EPISODE_FIELDS = ("policy", "scenario", "index", "verdict", "stable", "j_lca", "online", "n_dgs", "les", "ens_kwh",
+                  "steps", "t_end", "decision_ms", "v_min_pu", "reward")
+SUMMARY_FIELDS = ("policy", "episodes", "j_lca_mean", "j_lca_lo", "j_lca_hi", "stable_share", "stable_lo",
+                  "stable_hi", "online_share", "les_total", "les_per_episode", "ens_kwh_mean", "ens_kwh_total",
+                  "decision_ms_mean")
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def parse_policies(spec) -> list:
+    """The policy names of ``spec`` (a comma-separated string or a list); ``ValueError`` names
+    an unknown one or a ``ppo:`` entry without a path."""
+    names = [p.strip() for p in (spec.split(",") if isinstance(spec, str) else list(spec))]
+    names = [p for p in names if p]
+    if not names:
+        raise ValueError("policies: at least one policy is needed")
+    for p in names:
+        if p.startswith(LEARNED_PREFIX):
+            if not p[len(LEARNED_PREFIX):]:
+                raise ValueError(f"policies: {p!r} needs a model path, e.g. ppo:train/shipped/model.zip")
+        elif p not in BUILTIN_POLICIES:
+            raise ValueError(f"policies: unknown policy {p!r}; known: {', '.join(BUILTIN_POLICIES)}, ppo:PATH")
+    if len(set(names)) != len(names):
+        raise ValueError(f"policies: {names} names a policy twice")
+    return names
+
+
+# ---------------------------------------------------------------- policies
+class _EnvPolicy:
+    """Base of the environment policies: ``start`` at reset, ``__call__`` every interval (``mode``: the
+    action mode of the environment it runs in)."""
+
+    mode = "discrete"
+
+    def start(self, env, infos, index: int) -> None:
+        self.env = env
+
+    @staticmethod
+    def _legal(infos, agent, action: int) -> int:
+        return action if infos[agent]["action_mask"][action] else 0
+
+
+class Constant(_EnvPolicy):
+    """The same discrete action for every agent at every interval (``keep`` when it is masked)."""
+
+    def __init__(self, action: int):
+        self.action = int(action)
+
+    def __call__(self, obs, infos) -> dict:
+        return {a: self._legal(infos, a, self.action) for a in obs}
+
+
+class RandomLegal(_EnvPolicy):
+    """A uniformly drawn legal action per agent and interval; episode ``index`` draws from
+    ``numpy.random.default_rng([seed, index])``, so results do not depend on the run order."""
+
+    def __init__(self, seed: int):
+        self.seed = int(seed)
+
+    def start(self, env, infos, index: int) -> None:
+        super().start(env, infos, index)
+        self.rng = np.random.default_rng([self.seed, int(index)])
+
+    def __call__(self, obs, infos) -> dict:
+        return {a: int(self.rng.choice(np.flatnonzero(infos[a]["action_mask"]))) for a in obs}
+
+
+class IEEE1547Trip(_EnvPolicy):
+    """The case's own controller (keep) plus under/over-voltage tripping from each DG's own
+    terminal-voltage samples (the observation's ``vt`` channels).
+
+    Trip-on-fault as practised under IEEE Std 1547-2003, Table 1: below ``v_fault`` (0.5 pu) the
+    DG is disconnected at the first interval with such a sample (within the standard's 0.16 s
+    maximum clearing time); 0.5-0.88 pu held for 2 s, above 1.10 pu for 1 s or at/above 1.20 pu
+    for 0.16 s (continuously, counted on the samples) also trip it. Times in s, voltages in pu.
+    """
+
+    def __init__(self, v_fault: float = 0.5, bands=((0.88, "below", 2.0), (1.10, "above", 1.0),
+                                                    (1.20, "above", 0.16))):
+        self.v_fault, self.bands = float(v_fault), tuple(bands)
+
+    def start(self, env, infos, index: int) -> None:
+        super().start(env, infos, index)
+        cfg = env.unwrapped.cfg
+        self.w, self.period = cfg.obs_window, cfg.obs_sample_period
+        self.trip = env.unwrapped.core.K + 1
+        self.held = {a: [0.0] * len(self.bands) for a in env.possible_agents}
+
+    def __call__(self, obs, infos) -> dict:
+        out = {}
+        for a, o in obs.items():
+            v = 1.0 + V_SCALE * np.asarray(o[:self.w], dtype=float)
+            if not infos[a]["connected"]:
+                out[a] = 0
+                continue
+            trip = bool((v < self.v_fault).any())
+            held = self.held[a]
+            for x in v:
+                for j, (limit, side, t_max) in enumerate(self.bands):
+                    bad = x < limit if side == "below" else x >= limit
+                    held[j] = held[j] + self.period if bad else 0.0
+                    trip = trip or held[j] >= t_max - 1e-9
+            out[a] = self._legal(infos, a, self.trip) if trip else 0
+        return out
+
+
+class SharedLearned(_EnvPolicy):
+    """A Stable-Baselines3 model applied to every agent's own observation (parameter sharing),
+    deterministic; an illegal (masked) action becomes ``keep``."""
+
+    def __init__(self, model, name: str = "ppo"):
+        self.model, self.name = model, name
+
+    def start(self, env, infos, index: int) -> None:
+        super().start(env, infos, index)
+        a0 = env.possible_agents[0]
+        if self.model.observation_space.shape != env.observation_space(a0).shape:
+            raise ValueError(f"policies: {self.name} was trained on observations of shape "
+                             f"{self.model.observation_space.shape}, the benchmark env gives "
+                             f"{env.observation_space(a0).shape}")
+        if getattr(self.model.action_space, "n", None) != env.action_space(a0).n:
+            raise ValueError(f"policies: {self.name} has action space {self.model.action_space}, the benchmark env "
+                             f"{env.action_space(a0)}")
+
+    def __call__(self, obs, infos) -> dict:
+        agents = list(obs)
+        act, _ = self.model.predict(np.stack([obs[a] for a in agents]), deterministic=True)
+        return {a: self._legal(infos, a, int(x)) for a, x in zip(agents, np.asarray(act).reshape(-1))}
+
+
+class CentralLearned(_EnvPolicy):
+    """A Stable-Baselines3 model of the centralised view (``ppo_central``, ``sac_continuous``):
+    the global state ``env.state()`` in, every agent's action out (in agent order)."""
+
+    def __init__(self, model, name: str, action_mode: str):
+        self.model, self.name, self.mode = model, name, action_mode
+
+    def start(self, env, infos, index: int) -> None:
+        super().start(env, infos, index)
+        if self.model.observation_space.shape != env.state_space.shape:
+            raise ValueError(f"policies: {self.name} expects a global state of shape "
+                             f"{self.model.observation_space.shape}, the benchmark env gives {env.state_space.shape}")
+        self.sizes = [int(np.prod(env.action_space(a).shape)) for a in env.possible_agents]
+
+    def __call__(self, obs, infos) -> dict:
+        act, _ = self.model.predict(self.env.state(), deterministic=True)
+        act = np.asarray(act).reshape(-1)
+        agents = self.env.possible_agents
+        if self.mode == "discrete":
+            return {a: self._legal(infos, a, int(act[i])) for i, a in enumerate(agents) if a in obs}
+        out, k = {}, 0
+        for a, n in zip(agents, self.sizes):
+            if a in obs:
+                out[a] = np.clip(act[k:k + n], -1.0, 1.0).astype(np.float32)
+            k += n
+        return out
+
+
+class MAS:
+    """The reference multi-agent system (``agents_reference``) without between-episode learning."""
+
+    mode = "mas"
+
+    def __init__(self, case: str):
+        from agents_reference.mas import SHIPPED_DB
+
+        if case not in SHIPPED_DB:
+            raise ValueError(f"policies: 'mas' needs a shipped controller database; case {case!r} has none "
+                             f"(have {sorted(SHIPPED_DB)})")
+        self.case = case
+        self.policy = None
+
+    def start(self, env, infos, index: int) -> None:
+        from agents_reference import MASPolicy, shipped_database
+        from dgenv.baselines.classifier import load_shipped
+
+        if self.policy is None or self.policy.env is not env:
+            self.policy = MASPolicy(env, shipped_database(self.case),
+                                    {g: load_shipped(self.case, g, "modern") for g in env.possible_agents})
+        self.policy.reset(infos[env.possible_agents[0]]["scenario"])
+
+    def __call__(self, obs, infos) -> dict:
+        return self.policy(obs, infos)
+
+
+def load_learned(path, name: str = None):
+    """The benchmark policy of a saved Stable-Baselines3 model (``.zip``).
+
+    The ``policy.json`` sidecar next to it (written by the ``train`` scripts) gives ``algo``
+    (``PPO`` or ``SAC``), ``kind`` (``shared`` or ``centralised``) and ``action_mode``; without a
+    sidecar the model is taken as a shared discrete PPO. Loading uses SB3's ``load``, which reads
+    the tensors with ``torch.load(weights_only=True)``.
+    """
+    path = Path(path)
+    name = name or f"{LEARNED_PREFIX}{path}"
+    if not path.is_file():
+        raise ValueError(f"policies: {name}: no model file {str(path)!r}")
+    meta = {}
+    side = path.with_name("policy.json")
+    if side.is_file():
+        meta = json.loads(side.read_text())
+    algo, kind, mode = meta.get("algo", "PPO"), meta.get("kind", "shared"), meta.get("action_mode", "discrete")
+    import stable_baselines3 as sb3
+
+    if algo not in ("PPO", "SAC"):
+        raise ValueError(f"policies: {name}: policy.json field 'algo' must be PPO or SAC, got {algo!r}")
+    model = getattr(sb3, algo).load(str(path), device="cpu")
+    if kind == "shared":
+        if mode != "discrete":
+            raise ValueError(f"policies: {name}: a shared policy must be discrete, policy.json says {mode!r}")
+        return SharedLearned(model, name)
+    if kind == "centralised":
+        return CentralLearned(model, name, mode)
+    raise ValueError(f"policies: {name}: policy.json field 'kind' must be 'shared' or 'centralised', got {kind!r}")
+
+
+def make_policy(name: str, case: str, seed: int = 0):
+    """The policy object of one ``--policies`` entry (see the module docstring)."""
+    if name == "no-pss":
+        return Constant(1)
+    if name == "fixed-pss":
+        return Constant(0)
+    if name == "ieee1547-trip":
+        return IEEE1547Trip()
+    if name == "random":
+        return RandomLegal(seed)
+    if name == "mas":
+        return MAS(case)
+    if name.startswith(LEARNED_PREFIX):
+        return load_learned(name[len(LEARNED_PREFIX):], name)
+    raise ValueError(f"policies: unknown policy {name!r}; known: {', '.join(BUILTIN_POLICIES)}, ppo:PATH")
+
+
+# ---------------------------------------------------------------- episodes
+def _p0_mw(env, obs0) -> dict:
+    """Every DG's real power at reset, MW (observation ``p`` channel x rating)."""
+    core = env.unwrapped.core
+    mva = core.system0.case.mva
+    w = env.unwrapped.cfg.obs_window
+    return {a: float(obs0[a][3 * w - 1]) * float(core.sn[i]) * mva for i, a in enumerate(core.agents)}
+
+
+def run_policy_episode(env, policy, scenario, index: int = 0, seed: int = 0) -> dict:
+    """One episode of ``scenario`` in ``env`` under ``policy``; the per-episode metrics of the
+    module docstring (``policy`` and ``index`` fields left to the caller)."""
+    obs, infos = env.reset(seed=seed, options={"scenario": scenario})
+    agents = list(env.possible_agents)
+    cfg = env.unwrapped.cfg
+    w, horizon = cfg.obs_window, cfg.horizon
+    p0 = _p0_mw(env, obs)
+    policy.start(env, infos, index)
+    last = {a: dict(infos[a]) for a in agents}
+    t_off = {}
+    v_min = min(float(1.0 + V_SCALE * obs[a][:w].min()) for a in agents)
+    steps, spent, reward = 0, 0.0, 0.0
+    while env.agents:
+        t0 = time.perf_counter()
+        actions = policy(obs, infos)
+        spent += time.perf_counter() - t0
+        obs, rewards, _, _, infos = env.step(actions)
+        reward += float(sum(rewards.values()))
+        steps += 1
+        for a, inf in infos.items():
+            last[a] = inf
+            if not inf["connected"] and a not in t_off:
+                t_off[a] = float(inf["t"])
+            if inf["connected"] and a in obs:
+                v_min = min(v_min, float(1.0 + V_SCALE * obs[a][:w].min()))
+    core = env.unwrapped.core
+    t_end = float(core.steps[0] * cfg.control_interval)
+    verdict = str(core.verdict[0])
+    connected = {a: bool(last[a]["connected"]) for a in agents}
+    offline = {a: horizon - t_off[a] for a in t_off}
+    if verdict not in ("stable", "all DGs disconnected"):
+        for a in agents:
+            if connected[a]:
+                offline[a] = horizon - t_end
+    ens = sum(max(p0[a], 0.0) * max(s, 0.0) for a, s in offline.items()) / 3.6   # MW s -> kWh
+    return {"scenario": scenario.id, "verdict": verdict, "stable": verdict == "stable",
+            "j_lca": float(sum(last[a]["j_lca"] for a in agents)), "online": sum(connected.values()),
+            "n_dgs": len(agents), "les": sum(bool(last[a]["les"]) for a in agents), "ens_kwh": float(ens),
+            "steps": steps, "t_end": t_end, "decision_ms": 1e3 * spent / max(steps, 1), "v_min_pu": v_min,
+            "reward": reward}
+
+
+def evaluate(env, policy, scenarios, seed: int = 0, progress=None, name: str = "") -> list:
+    """``run_policy_episode`` over ``scenarios`` (episode ``i`` reset with ``seed + i``)."""
+    rows = []
+    for i, s in enumerate(scenarios):
+        row = {"policy": name, "index": i, **run_policy_episode(env, policy, s, i, seed + i)}
+        rows.append(row)
+        if progress is not None:
+            progress.update(1)
+    return rows
+
+
+# ---------------------------------------------------------------- statistics
+def bootstrap_ci(x, seed: int = 0, level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES) -> tuple:
+    """Percentile-bootstrap interval of the mean of ``x`` (``(mean, mean)`` for fewer than 2)."""
+    x = np.asarray(x, dtype=float)
+    if len(x) < 2:
+        m = float(x.mean()) if len(x) else float("nan")
+        return m, m
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, len(x), (resamples, len(x)))].mean(axis=1)
+    a = (1.0 - level) / 2.0
+    return float(np.quantile(means, a)), float(np.quantile(means, 1.0 - a))
+
+
+def wilson_ci(k: int, n: int, z: float = 1.959964) -> tuple:
+    """Wilson 95 % interval of a share ``k / n``."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    d = 1.0 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def summarise(rows: list, seed: int = 0) -> dict:
+    """The per-policy row of ``benchmark.csv`` from one policy's episode rows."""
+    n = len(rows)
+    j = [r["j_lca"] for r in rows]
+    k = sum(r["stable"] for r in rows)
+    lo, hi = bootstrap_ci(j, seed)
+    slo, shi = wilson_ci(k, n)
+    les = sum(r["les"] for r in rows)
+    steps = sum(r["steps"] for r in rows)
+    return {"policy": rows[0]["policy"], "episodes": n, "j_lca_mean": float(np.mean(j)), "j_lca_lo": lo,
+            "j_lca_hi": hi, "stable_share": k / n, "stable_lo": slo, "stable_hi": shi,
+            "online_share": sum(r["online"] for r in rows) / sum(r["n_dgs"] for r in rows), "les_total": les,
+            "les_per_episode": les / n, "ens_kwh_mean": float(np.mean([r["ens_kwh"] for r in rows])),
+            "ens_kwh_total": float(sum(r["ens_kwh"] for r in rows)),
+            "decision_ms_mean": sum(r["decision_ms"] * r["steps"] for r in rows) / max(steps, 1)}
+
+
+# ---------------------------------------------------------------- outputs
+def _write_csv(path: Path, fields, rows) -> None:
+    from .atomic import write_text_atomic
+
+    buf = io.StringIO()
+    wr = csv.DictWriter(buf, fieldnames=list(fields))
+    wr.writeheader()
+    wr.writerows(rows)
+    write_text_atomic(path, buf.getvalue())
+
+
+def markdown_table(summary: list) -> str:
+    """The per-policy metrics as a markdown table."""
+    head = ("| policy | episodes | J_LCA mean (pu²·s) [95 % CI] | stable share [95 % CI] | DGs online | "
+            "LES (total) | ENS mean (kWh) | decision (ms/step) |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n")
+    lines = [f"| {s['policy']} | {s['episodes']} | {s['j_lca_mean']:.3e} [{s['j_lca_lo']:.3e}, {s['j_lca_hi']:.3e}] | "
+             f"{s['stable_share']:.3f} [{s['stable_lo']:.3f}, {s['stable_hi']:.3f}] | {s['online_share']:.3f} | "
+             f"{s['les_total']} | {s['ens_kwh_mean']:.3f} | {s['decision_ms_mean']:.3f} |" for s in summary]
+    return head + "\n".join(lines) + "\n"
+
+
+def _plot(summary: list, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [s["policy"] for s in summary]
+    x = np.arange(len(names))
+    fig, axes = plt.subplots(1, 2, figsize=(max(8.0, 1.6 * len(names) + 2), 4.0))
+    for ax, key, lo, hi, label in ((axes[0], "j_lca_mean", "j_lca_lo", "j_lca_hi", "mean J_LCA, pu² s"),
+                                   (axes[1], "stable_share", "stable_lo", "stable_hi", "stable share")):
+        m = np.array([s[key] for s in summary])
+        err = np.array([[m[i] - summary[i][lo] for i in range(len(m))], [summary[i][hi] - m[i] for i in range(len(m))]])
+        ax.bar(x, m, yerr=np.maximum(err, 0.0), capsize=4, color="tab:blue")
+        ax.set_xticks(x, names, rotation=30, ha="right")
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axes[1].set_ylim(0, 1.05)
+    fig.suptitle(title + " (bars: 95 % intervals)")
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def _report(env_name, case, set_name, n, seed, summary) -> str:
+    return (f"# Benchmark: {env_name} on the `{set_name}` set\n\n"
+            f"Case `{case}`, {n} scenarios (the same for every policy), seed {seed}.\n\n"
+            + markdown_table(summary)
+            + "\nDefinitions (`dgenv/benchmark.py`): J_LCA is summed over the DGs and stops accumulating when an "
+              "episode fails, so read it with the stable share; interval of J_LCA: percentile bootstrap of the "
+              "mean; stable share: Wilson interval; DGs online: breakers closed at the end over all DGs; ENS: DG "
+              "power at reset x time from disconnection (or failure) to the horizon; decision time: the policy's "
+              "wall time per control interval.\n\n![benchmark](benchmark.png)\n")
+
+
+def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "test", out_dir=None, n: int = None,
+                  seed: int = 0, progress: bool = True, torch_threads: int = 1) -> dict:
+    """Run every policy of ``policies`` on the scenarios of frozen set ``scenarios`` of the case of
+    ``env_name`` (a case, module name or Gymnasium id; ``n``: the first ``n`` scenarios only);
+    write ``out_dir``'s CSV files, report and plot (when ``out_dir`` is given). ``torch_threads``:
+    torch's intra-op threads during the run (restored afterwards; None leaves them), 1 by default
+    because the learned policies' and the MAS classifiers' small networks run several times
+    slower with more threads on a busy machine.
+
+    Returns ``{"summary": [per-policy rows], "episodes": [per-episode rows], "scenarios": [ids],
+    "files": {name: path}}``. ``ValueError`` names a bad policy, set or ``n``.
+    """
+    from .envs import info_for, make_parallel
+    from .scenarios import get_set
+
+    names = parse_policies(policies)
+    case = info_for(env_name).case
+    if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
+        raise ValueError(f"n: must be a positive integer or None, got {n!r}")
+    scns = list(get_set(scenarios, case))
+    if n is not None:
+        scns = scns[:int(n)]
+    made = [(name, make_policy(name, case, seed)) for name in names]
+    envs = {}
+
+    def env_for(pol):
+        key = pol.mode
+        if key not in envs:
+            if key == "mas":
+                from agents_reference import mas_env
+
+                envs[key] = mas_env(case, scns)
+            else:
+                envs[key] = make_parallel(case, scenarios=scns, agent_death=False, action_mode=key)
+        return envs[key]
+
+    import torch
+
+    threads = torch.get_num_threads()
+    if torch_threads is not None:
+        torch.set_num_threads(int(torch_threads))
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(made) * len(scns), desc=f"benchmark {case}", unit="episode")
+    episodes, summary = [], []
+    try:
+        for name, pol in made:
+            rows = evaluate(env_for(pol), pol, scns, seed, bar, name)
+            episodes += rows
+            summary.append(summarise(rows, seed))
+    finally:
+        torch.set_num_threads(threads)
+        if bar is not None:
+            bar.close()
+        for e in envs.values():
+            e.close()
+    result = {"summary": summary, "episodes": episodes, "scenarios": [s.id for s in scns], "files": {}}
+    if out_dir is not None:
+        from .atomic import write_text_atomic
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        files = {"benchmark.csv": out / "benchmark.csv", "per_episode.csv": out / "per_episode.csv",
+                 "report.md": out / "report.md", "benchmark.png": out / "benchmark.png"}
+        _write_csv(files["benchmark.csv"], SUMMARY_FIELDS, summary)
+        _write_csv(files["per_episode.csv"], EPISODE_FIELDS, episodes)
+        write_text_atomic(files["report.md"], _report(env_name, case, scenarios, len(scns), seed, summary))
+        _plot(summary, files["benchmark.png"], f"{case}, {scenarios} set, {len(scns)} scenarios")
+        result["files"] = {k: str(v) for k, v in files.items()}
+    return result
+
+
+def cmd_benchmark(args) -> int:
+    """The ``dgenv benchmark`` command (see :func:`add_cli`)."""
+    res = run_benchmark(args.env, args.policies, args.scenarios, args.out, args.n, args.seed, not args.quiet)
+    print(markdown_table(res["summary"]), end="")
+    print(f"wrote {res['files']['report.md']}")
+    return 0
+
+
+def add_cli(sub) -> None:
+    """Register ``dgenv benchmark ENV --policies ... --scenarios SET --out DIR [--n N] [--seed S]``."""
+    p = sub.add_parser("benchmark", help="run policies on the same frozen scenarios; CSV, markdown table, plot")
+    p.add_argument("env", help="environment: case, module (ieee37_3mt_v0) or Gymnasium id")
+    p.add_argument("--policies", default=DEFAULT_POLICIES,
+                   help=f"comma separated: {', '.join(BUILTIN_POLICIES)}, ppo:PATH (default: {DEFAULT_POLICIES})")
+    p.add_argument("--scenarios", default="test", help="frozen scenario set (default: test)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--n", type=int, default=None, help="only the first N scenarios of the set")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random policy, env resets and bootstrap")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_benchmark)

@@ -1,0 +1,97 @@
+"""The reference multi-agent system: local agents classify, adapt and protect; the global agent learns."""
+
+import numpy as np
+import pytest
+
+from agents_reference import GlobalControlAgent, LCAConfig, LocalControlAgent, MASPolicy, mas_env, run_episode
+from agents_reference.local_agent import pss_to_3par
+from agents_reference.mas import shipped_database
+from dgenv.baselines.classifier import load_shipped
+from dgenv.baselines.controller_db import ControllerDB
+from dgenv.scenarios import Scenario, fault, get_set
+
+CASE = "ieee37_3mt"
+GENS = ("MT1", "MT2", "MT3")
+
+
+@pytest.fixture(scope="module")
+def classifiers():
+    return {g: load_shipped(CASE, g, "modern") for g in GENS}
+
+
+def scn(a, b, ms, sid):
+    return Scenario(f"{CASE}/test-agents/{sid}", CASE, (fault(a, b, 0.1, 0.1 + ms / 1000, "keep"),))
+
+
+def test_local_agents_classify_and_apply_the_stored_setting(classifiers):
+    s = scn(4, 5, 120, "g")
+    env = mas_env(CASE, scenarios=(s,))
+    db = shipped_database(CASE)
+    pol = MASPolicy(env, db, classifiers)
+    r = run_episode(env, pol, s.id)
+    core = env.unwrapped.core
+    for k, a in enumerate(GENS):
+        rep = r["reports"][a]
+        assert rep["t_on"] == pytest.approx(0.1, abs=0.003)           # onset found at the fault
+        assert tuple(rep["line"]) == (4, 5) and rep["code"] == 0 and rep["found"] == ((4, 5), 0)
+        stored = np.array(pss_to_3par(db.lookup(a, (4, 5), 0)[0]))
+        lca = pol.lcas[a]
+        assert np.allclose(lca.target, np.clip(stored, lca.lo, lca.hi))
+    assert all(v == "stable" for v in r["verdict"].values()) and not any(r["les"].values())
+    assert core is not None
+
+
+def test_an_agent_without_a_stored_controller_keeps_its_own(classifiers):
+    s = get_set("table-4.8", CASE)[3]                   # fault D: MT1 lacks a controller
+    assert s.missing_controllers == ("MT1",)
+    env = mas_env(CASE, scenarios=(s,))
+    pol = MASPolicy(env, shipped_database(CASE), classifiers)
+    r = run_episode(env, pol, s.id)
+    assert r["reports"]["MT1"]["found"] is None and r["reports"]["MT1"]["unknown"]
+    assert pol.lcas["MT1"].target is None and r["reports"]["MT2"]["found"] is not None
+
+
+def test_a_persisting_violation_disconnects_the_dg(classifiers):
+    bounds = (("Ks", 0.0, 20.0), ("gamma", 0.1, 10.0), ("sigma", 1.0, 12.0))
+    lca = LocalControlAgent("MT1", ControllerDB(CASE), classifiers["MT1"], bounds, 8, 0.0025,
+                            LCAConfig(t_persist=0.5))
+    w = 8
+
+    def obs(v, dw):
+        o = np.zeros(4 * w + 1 + 3 + 1, dtype=np.float32)
+        o[:w] = (v - 1.0) / 0.1
+        o[w:2 * w] = dw / 0.01
+        o[4 * w] = 1.0
+        return o
+
+    t, acts = 0.0, []
+    for k in range(60):
+        t = 0.02 * (k + 1)
+        bad = t > 0.1
+        acts.append(lca.act(obs(0.6 if bad else 1.0, 0.05 if bad else 0.0), t))
+        if acts[-1][-1] > 0.5:
+            break
+    assert lca.state == "disconnected" and acts[-1][-1] == 1.0
+    t_open = t
+    assert 0.1 + 0.05 + 0.5 <= t_open + 1e-9 <= 0.1 + 0.05 + 0.5 + 0.06   # recorded, adapted, persisted 0.5 s
+    assert all(a[-1] == 0.0 for a in acts[:-1])
+
+
+def test_the_global_agent_learns_an_unknown_disturbance(classifiers, tmp_path):
+    """Self-learning across episodes: the database lacks line 8-9; after one episode the
+    global agent has designed it, and the next episode applies the new setting."""
+    db = shipped_database(CASE)
+    del db.entries["8-9/0"]
+    gca = GlobalControlAgent(CASE, db, db_path=tmp_path / "db.json", n_particles=8, max_iter=3, stall_iter=2)
+    s = scn(8, 9, 150, "k")
+    env = mas_env(CASE, scenarios=(s,))
+    pol = MASPolicy(env, db, classifiers, gca=gca)
+    first = run_episode(env, pol, s.id)
+    assert all(first["reports"][a]["unknown"] for a in GENS)
+    assert first["learned"]["designed"] == list(GENS) and "designed" in first["learned"]["action"]
+    assert set(ControllerDB.load(tmp_path / "db.json").entries["8-9/0"]["gens"]) == set(GENS)
+    named = [a for a in GENS if first["reports"][a]["line"] == [8, 9]]
+    assert named                                           # the classifiers recognise the fault
+    second = run_episode(env, pol, s.id)
+    assert all(second["reports"][a]["found"] == ((8, 9), 0) for a in named)
+    assert all(second["j_lca"][a] < first["j_lca"][a] for a in named)
