@@ -106,6 +106,8 @@ def run_episode(env, policy: MASPolicy, scenario, seed: int = 0) -> dict:
     out["t"], out["speed_dev"] = t, dw
     out["j_lca"] = {a: float(last[a]["j_lca"]) for a in env.possible_agents}
     out["verdict"] = {a: last[a]["verdict"] for a in env.possible_agents}
+    ended = [v for v in out["verdict"].values() if v != "running"]
+    out["episode_verdict"] = ended[0] if ended else "running"
     out["scenario"] = last[env.possible_agents[0]]["scenario"].id
     return out
 

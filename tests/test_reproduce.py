@@ -81,3 +81,16 @@ def test_table_4_9(tmp_path):
     assert summary["findings"]["fault A: every J_LCA below 1e-3 and no LES"]
     assert summary["findings"]["J grows with the clearing time (4-5 fault, 100-200 ms, every agent)"]
     assert (tmp_path / "fig_4_35.png").stat().st_size > 0 and "Table 4.9" in (tmp_path / "report.md").read_text()
+
+
+def test_section_4_4_2_smoke(tmp_path):
+    """Two scenarios (1-2, 100 ms, line kept; with and without stored controllers): the missing
+    controller costs J, the global agent designs it, and J falls after learning."""
+    from dgenv.reproduce import mas_sections
+
+    out = mas_sections.run(str(tmp_path), limit=2, swarm=dict(n_particles=6, max_iter=2, stall_iter=2))
+    found, missing = out["results"]
+    assert found["database"] == "found" and missing["database"] == "missing"
+    assert missing["j_sum"] > found["j_sum"] and missing["learned"].startswith("designed")
+    assert missing["j_sum_after"] < missing["j_sum"]
+    assert out["checks"]["every scenario ran to a verdict"] and (tmp_path / "report.md").exists()

@@ -5,7 +5,7 @@ returns a summary dict; the report sets our numbers next to the dissertation's a
 and why they differ.
 """
 
-from . import aens_open_loop, section_3_4_5, section_3_pso, section_4_2, section_4_3, table_4_9
+from . import aens_open_loop, mas_sections, section_3_4_5, section_3_pso, section_4_2, section_4_3, table_4_9
 
 STUDIES = {
     "section-3-pso": section_3_pso.run,
@@ -14,4 +14,5 @@ STUDIES = {
     "section-4.3": section_4_3.run,
     "aens-open-loop": aens_open_loop.run,
     "table-4.9": table_4_9.run,
+    "section-4.4.2": mas_sections.run,
 }
