@@ -7,9 +7,8 @@ and acts every control interval:
    violation is ``|V - 1| > v_dev`` or ``|omega - 1| > w_dev`` at any sample of the window.
 2. **Recording**: from the first violating sample (taken as the disturbance onset ``t_on``), the
    terminal voltage is buffered until ``t_on + 49.4 ms`` ("less than 50 msec", section 3.5 D),
-   then resampled to the classifier's 80-point window (0.625 ms apart, linear interpolation of
-   the samples at the simulator's step, exactly as the training data,
-   :func:`dgenv.baselines.classifier_data.voltage_window`).
+   then resampled to the classifier's 80-point window (0.625 ms apart) by the model's own
+   window method, the one its training data used (``FaultClassifier.window``).
 3. **Classification**: the DG's neural network names the faulted line and fault type, or none.
 4. **Adaptation**: the setting stored for that (line, type) in the local database (Appendix E's
    fallback through the other fault types) is applied as the PSS's (Ks, gamma, sigma); with no
@@ -135,10 +134,7 @@ class LocalControlAgent:
         return keep
 
     def _classify_and_adapt(self, t_now: float) -> None:
-        tt = np.array(self.trace_t)
-        vv = np.array(self.trace_v)
-        grid = self.t_on + SAMPLE_S * np.arange(WINDOW_SAMPLES)
-        window = np.interp(grid, tt, vv)
+        window = self.clf.window(np.array(self.trace_t), np.array(self.trace_v), self.t_on)
         pred = self.clf.predict_fault(window)
         self.prediction = pred
         self.state = ADAPTED

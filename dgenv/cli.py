@@ -240,6 +240,10 @@ def main(argv=None) -> int:
 
     add_play_cli(sub)
 
+    from .baselines.classifier import add_cli as add_classifier_cli
+
+    add_classifier_cli(sub)
+
     from .benchmark import add_cli as add_benchmark_cli
 
     add_benchmark_cli(sub)

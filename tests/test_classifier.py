@@ -24,10 +24,10 @@ SMALL_LINES = [(1, 2), (6, 7), (10, 11), (16, 33), (25, 36)]
 @pytest.fixture(scope="module")
 def small():
     """Five lines spread over the feeder, three-phase and line-line-ground faults, r <= 0.002 pu:
-    a training grid (240 windows: clearing at 25, 35, 45, 55 ms) and 40 held-out variations."""
+    a training grid (240 windows: clearing at 20, 30, 40, 50 ms) and 40 held-out variations."""
     kw = dict(lines=SMALL_LINES, codes=(0, 2), load_range=(0.9, 1.1), impedance_range=(0.0, 0.002), progress=False)
-    train = D.generate_dataset(CASE, n_loads=3, n_clearings=4, clearing_range=(0.025, 0.055), n_impedances=2, **kw)
-    held = D.generate_dataset(CASE, sampling="random", n_loads=2, n_variations=2, seed=7, clearing_range=(0.025, 0.1),
+    train = D.generate_dataset(CASE, n_loads=3, n_clearings=4, clearing_range=(0.02, 0.05), n_impedances=2, **kw)
+    held = D.generate_dataset(CASE, sampling="random", n_loads=2, n_variations=2, seed=7, clearing_range=(0.02, 0.1),
                               **kw)
     return train, held
 
@@ -43,15 +43,25 @@ def test_appendix_e_classes_are_first_line_per_fault_bus():
         D.fault_lines("wscc9")
 
 
-def test_voltage_window_interpolates_from_the_onset():
-    t = np.arange(0, 0.2001, 0.0025)
+def test_voltage_window_holds_the_latest_record_from_the_onset():
+    t = np.round(np.arange(0, 0.2001, 0.0025), 10)
     v = np.where(t < 0.1, 1.0, 0.5 - (t - 0.1))          # a step at the onset, then a ramp
+    v = np.where(t >= 0.15, 0.9, v)                       # cleared at 50 ms: after the last sample
     w = D.voltage_window(t, v, 0.1)
     assert w.shape == (80,)
-    expected = 0.5 - np.arange(80) * D.SAMPLE_S
-    np.testing.assert_allclose(w, expected, atol=1e-12)   # the pre-fault sample is never used
+    k = np.arange(80)
+    np.testing.assert_allclose(w, 0.5 - (k // 4) * 0.0025, atol=1e-12)   # four samples per 2.5 ms record
+    assert w[0] == 0.5 and w.max() <= 0.5                 # post-fault first, the clearing never seen
+    np.testing.assert_allclose(D.voltage_window(t, np.stack([v, 2 * v]), 0.1), np.stack([w, 2 * w]))
+    lin = D.voltage_window(t, v, 0.1, method="linear")    # the first models' window: it sees the clearing
+    np.testing.assert_allclose(lin[:76], 0.5 - k[:76] * D.SAMPLE_S, atol=1e-12)
+    assert lin[79] > 0.6
     with pytest.raises(ValueError, match="t"):
         D.voltage_window(t[t < 0.14], v[t < 0.14], 0.1)
+    with pytest.raises(ValueError, match="t"):
+        D.voltage_window(t, v, 0.101)                    # the onset must be a record point
+    with pytest.raises(ValueError, match="method"):
+        D.voltage_window(t, v, 0.1, method="cubic")
 
 
 def test_dataset_is_deterministic_and_labels_match_the_scenarios():
@@ -64,7 +74,8 @@ def test_dataset_is_deterministic_and_labels_match_the_scenarios():
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert a.settings == {**b.settings, "generation_s": a.settings["generation_s"]}
     assert np.bincount(a.y_line).tolist() == [4, 4, 4] and np.bincount(a.y_code).tolist() == [6, 6]
-    assert np.all((a.clearing >= 0.03) & (a.clearing <= 0.15)) and np.all(a.r_fault <= 0.004)
+    assert np.all((a.clearing >= 0.02) & (a.clearing <= 0.05)) and np.all(a.r_fault <= 0.004)
+    assert a.window_method == "hold" and a.settings["window"] == "hold"
     c = D.generate_dataset(CASE, **{**kw, "seed": 6})
     assert not np.array_equal(a.r_fault, c.r_fault)
     i = 7                                               # re-simulate one row by hand
@@ -109,7 +120,7 @@ def test_dataset_round_trip_and_bad_files(tmp_path, small):
 
 def test_modern_learns_a_small_class_subset_and_generalises(small):
     """Measured with seeds 0-3 (150 epochs): MT2 100 % on the grid and on the held-out set, lines
-    and fault types, with and without the threshold (MT1: 99-100 % / 95 %; MT3: 88-95 % / 88-90 %)."""
+    and fault types, with and without the threshold (MT1: 99-100 % / 92-95 %; MT3: 90-98 % / 82-90 %)."""
     train, held = small
     model = C.train_classifier(train, "MT2", "modern", seed=0, epochs=150, patience=30)
     tr, ho = C.evaluate(model, train), C.evaluate(model, held)
@@ -160,7 +171,7 @@ def test_faithful_net_names_a_line_only_above_0_8():
 
 def test_faithful_trainer_reaches_its_goal_on_few_patterns(small):
     train, _ = small
-    one = train.subset((train.y_code == 0) & (train.r_fault == 0) & (train.clearing > 0.05)
+    one = train.subset((train.y_code == 0) & (train.r_fault == 0) & (train.clearing > 0.049)
                        & (train.load_scale == 1.0))
     assert one.n == 5
     model = C.train_classifier(one, "MT1", "table-4.7", epochs=4000, seed=0)
@@ -171,7 +182,7 @@ def test_faithful_trainer_reaches_its_goal_on_few_patterns(small):
 
 def test_faithful_nets_trained_together_equal_nets_trained_alone(small):
     train, _ = small
-    one = train.subset((train.r_fault == 0) & (train.clearing > 0.05) & (train.load_scale == 1.0))
+    one = train.subset((train.r_fault == 0) & (train.clearing > 0.049) & (train.load_scale == 1.0))
     both = C.train_classifiers(one, ["MT1", "MT3"], "table-4.7", epochs=40, seed=3)
     alone = C.train_classifier(one, "MT3", "table-4.7", epochs=40, seed=3)
     for (k, a), b in zip(both["MT3"].state_dict().items(), alone.state_dict().values()):
@@ -199,6 +210,14 @@ def test_model_round_trip_and_weights_only_loading(tmp_path, small, monkeypatch)
         np.testing.assert_array_equal(a["index"], b["index"])
         np.testing.assert_allclose(a["confidence"], b["confidence"], rtol=1e-6)
     assert seen == [True, True]
+    assert back.window_method == "hold" and json.loads(path.with_suffix(".json").read_text())["window"] == "hold"
+    side = json.loads(path.with_suffix(".json").read_text())
+    del side["window"]                                    # a file of the first version: linear windows
+    path.with_suffix(".json").write_text(json.dumps(side))
+    legacy = C.load_classifier(path)
+    assert legacy.window_method == "linear"
+    with pytest.raises(ValueError, match="dataset"):
+        C.evaluate(legacy, held)
 
 
 class Payload:
@@ -287,5 +306,5 @@ def test_shipped_models_name_the_section_4_4_2_faults():
         model = C.load_shipped(CASE, gen)
         assert model.case == CASE and model.gen == gen and model.training_record["dataset_settings"]["dt"] == sim.dt
         for b, line in enumerate(lines):
-            p = model.predict_fault(D.voltage_window(traj.t, traj.vt[b, :, g], 0.1))
+            p = model.predict_fault(model.window(traj.t, traj.vt[b, :, g], 0.1))
             assert (p.line, p.code) == (line, 0) and p.confidence > 0.8

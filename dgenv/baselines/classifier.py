@@ -2,7 +2,8 @@
 Table 4.7, Appendix E; SPEC 5).
 
 A :class:`FaultClassifier` maps one DG's terminal-voltage window (80 samples over the first
-50 ms after the fault onset, :func:`dgenv.baselines.classifier_data.voltage_window`) to the
+50 ms after the fault onset, :func:`dgenv.baselines.classifier_data.voltage_window`; a model
+knows the window method it was trained on and :meth:`FaultClassifier.window` applies it) to the
 faulted line, one of the 22 classes of Appendix E, or to "unrecognised" (None). Each local
 agent has its own classifier, trained on its own terminal voltage. Two architectures:
 
@@ -46,8 +47,8 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from .classifier_data import (FAULT_CODES, FEEDER_CASES, WINDOW_S, WINDOW_SAMPLES, Dataset, _atomic_write,
-                              generate_dataset, load_dataset, table_b1_lines)
+from .classifier_data import (FAULT_CODES, FEEDER_CASES, WINDOW_METHODS, WINDOW_S, WINDOW_SAMPLES, Dataset,
+                              _atomic_write, generate_dataset, load_dataset, table_b1_lines, voltage_window)
 
 FORMAT = "dgenv-fault-classifier"
 SCHEMA_VERSION = 1
@@ -99,15 +100,20 @@ class FaultClassifier(nn.Module):
     ``norm_mean``, ``norm_std`` (modern, pu, shape (2 n_samples,)): standardisation of the
     level and shape features (:func:`features`);
     ``temperature`` and ``code_temperature`` (modern): calibration of the two heads;
-    ``threshold``: the confidence above which a line is named; ``training``: JSON-safe record
-    of how it was trained (kept in the sidecar).
+    ``threshold``: the confidence above which a line is named; ``window_method``: how its
+    training windows were sampled (:func:`~dgenv.baselines.classifier_data.voltage_window`;
+    :meth:`window` applies it); ``training``: JSON-safe record of how it was trained (kept in
+    the sidecar).
     """
 
     def __init__(self, arch: str = "modern", classes=None, *, case: str, gen: str, codes=FAULT_CODES,
                  n_samples: int = WINDOW_SAMPLES, hidden=None, norm_mean=None, norm_std=None,
                  temperature: float = 1.0, code_temperature: float = 1.0, threshold: float = THRESHOLD,
-                 training: dict = None):
+                 window_method: str = "hold", training: dict = None):
         super().__init__()
+        if window_method not in WINDOW_METHODS:
+            raise ValueError(f"window_method: must be one of {WINDOW_METHODS}, got {window_method!r}")
+        self.window_method = window_method
         if arch not in ARCHS:
             raise ValueError(f"arch: must be one of {ARCHS}, got {arch!r}")
         if classes is None:
@@ -200,6 +206,11 @@ class FaultClassifier(nn.Module):
             out["code_confidence"] = c.max(axis=1)
         return out
 
+    def window(self, t, v, t_on: float) -> np.ndarray:
+        """This model's input from a record: ``voltage_window(t, v, t_on)`` with the window
+        method it was trained on (``t`` s, ``v`` pu, shape (..., T); ``t_on`` a record time)."""
+        return voltage_window(t, v, t_on, self.n_samples, WINDOW_S, method=self.window_method)
+
     def predict_fault(self, v_window) -> FaultPrediction:
         """Classify one window of ``n_samples`` terminal-voltage samples (pu)."""
         p = self.predict_batch(self._check_windows(v_window, single=True))
@@ -219,7 +230,8 @@ class FaultClassifier(nn.Module):
         """The JSON sidecar's content."""
         out = {"format": FORMAT, "schema_version": SCHEMA_VERSION, "arch": self.arch, "case": self.case,
                "gen": self.gen, "classes": [list(c) for c in self.classes], "codes": list(self.codes),
-               "n_samples": self.n_samples, "window_s": WINDOW_S, "hidden": list(self.hidden),
+               "n_samples": self.n_samples, "window_s": WINDOW_S, "window": self.window_method,
+               "hidden": list(self.hidden),
                "threshold": self.threshold, "training": self.training_record}
         if self.arch == "modern":
             out.update(norm_mean=self.norm_mean.tolist(), norm_std=self.norm_std.tolist(),
@@ -276,6 +288,7 @@ def load_classifier(path) -> FaultClassifier:
         if key not in meta:
             raise ValueError(f"{key}: missing from {side}")
     kwargs = {k: meta[k] for k in ("case", "gen", "codes", "n_samples", "hidden", "threshold")}
+    kwargs["window_method"] = meta.get("window", "linear")          # files before the field: linear
     if meta["arch"] == "modern":
         for key in ("norm_mean", "norm_std", "temperature", "code_temperature"):
             if key not in meta:
@@ -550,13 +563,17 @@ def train_classifiers(dataset: Dataset, gens=None, arch: str = "modern", *, clas
         raise ValueError(f"options: unknown for arch {arch!r}: {sorted(unknown)} (known: {sorted(defaults)})")
     opts = {**defaults, **options}
     case = dataset.settings.get("case", "unknown")
+    window_method = dataset.window_method
+    if window_method not in WINDOW_METHODS:
+        raise ValueError(f"dataset: its parts were sampled by different window methods ({window_method})")
     base = {"arch": arch, "options": dict(opts, **model_kw), "seed": int(seed), "n_train_rows": int(len(y)),
             "dataset_settings": dataset.settings}
     out = {}
     if arch == "table-4.7":
         t0 = time.perf_counter()
         with torch.random.fork_rng(devices=[]):
-            models = [FaultClassifier(arch, classes, case=case, gen=g, n_samples=dataset.n_samples, **model_kw)
+            models = [FaultClassifier(arch, classes, case=case, gen=g, n_samples=dataset.n_samples,
+                                      window_method=window_method, **model_kw)
                       for g in gens]
         records = _train_faithful(models, [windows[g][rows] for g in gens], y, seed=seed, progress=progress, **opts)
         for g, m, rec in zip(gens, models, records):
@@ -573,7 +590,8 @@ def train_classifiers(dataset: Dataset, gens=None, arch: str = "modern", *, clas
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(seed))
             m = FaultClassifier(arch, classes, case=case, gen=g, n_samples=dataset.n_samples,
-                                norm_mean=f.mean(axis=0), norm_std=np.maximum(f.std(axis=0), 1e-4), **model_kw)
+                                window_method=window_method, norm_mean=f.mean(axis=0),
+                                norm_std=np.maximum(f.std(axis=0), 1e-4), **model_kw)
         rec = _train_modern(m, X, y, codes, val_idx=val_idx, train_idx=train_idx, seed=seed, progress=progress,
                             **opts)
         m.training_record = {**base, **rec, "n_val_rows": int(len(val_idx)), "temperature": m.temperature,
@@ -617,6 +635,9 @@ def evaluate(model: FaultClassifier, dataset: Dataset) -> dict:
         raise ValueError(f"dataset: need a Dataset, got {type(dataset).__name__}")
     if dataset.n_samples != model.n_samples:
         raise ValueError(f"dataset: windows of {dataset.n_samples} samples, the model needs {model.n_samples}")
+    if dataset.window_method != model.window_method:
+        raise ValueError(f"dataset: windows sampled by {dataset.window_method!r}, the model was trained on "
+                         f"{model.window_method!r} windows")
     X = dataset.windows(model.gen)
     known, y = _labels(dataset, model.classes)
     k = len(model.classes)
@@ -651,32 +672,33 @@ def evaluate(model: FaultClassifier, dataset: Dataset) -> dict:
 
 
 # ---------------- reference build ----------------
-RANGES = {"load_range": (0.9, 1.1), "clearing_range": (0.025, 0.055), "impedance_range": (0.0, 0.005)}
-OUTSIDE = {"outside_low": {"load_range": (0.8, 0.9), "clearing_range": (0.015, 0.025),
+RANGES = {"load_range": (0.9, 1.1), "clearing_range": (0.02, 0.05), "impedance_range": (0.0, 0.005)}
+OUTSIDE = {"outside_low": {"load_range": (0.8, 0.9), "clearing_range": (0.01, 0.02),
                            "impedance_range": (0.005, 0.0075)},
            "outside_high": {"load_range": (1.1, 1.2), "clearing_range": (0.1, 0.2), "impedance_range": (0.005, 0.0075)}}
 
 
-def reference_datasets(case: str, *, quick: bool = False, seed: int = 0, progress: bool = False) -> dict:
-    """The data of :func:`build_reference`.
+def reference_datasets(case: str, *, quick: bool = False, seed: int = 0, window: str = "hold",
+                       progress: bool = False) -> dict:
+    """The data of :func:`build_reference` (windows sampled by ``window``, see
+    :func:`~dgenv.baselines.classifier_data.voltage_window`).
 
     ``dissertation``: Appendix E's training set, one bolted three-phase fault per class at the
-    scheduled operating point; the window holds the fault-on voltage only, as there (Appendix E
-    clears at 50 ms, the window's end; here a clearing at exactly 50 ms would reach the last
-    sample through the interpolation, so the fault is cleared at 100 ms, section 4.4's value).
-    ``train``: the grid over ``RANGES``: load scale 0.9, 1.0, 1.1 (Table 4.8's 10 % load
-    change); fault duration 25, 30, ..., 55 ms, i.e. clearings inside the 50 ms window, at its
-    end and after it (any later clearing leaves the window as at 55 ms); fault resistance 0,
-    0.0025, 0.005 pu (0-0.115 ohm); all four fault types. ``held_out``: the same ranges drawn uniformly with another seed (durations up to
-    100 ms), so no value sits on a grid point. ``outside_low``, ``outside_high``: load and
-    resistance beyond the ranges, durations shorter than the grid's (low) or the dissertation's
-    100-200 ms (high) (``OUTSIDE``). ``quick``: three-phase faults only and coarse grids.
+    scheduled operating point, cleared in 50 ms (with the default hold the window is then the
+    fault-on voltage only). ``train``: the grid over ``RANGES``: load scale 0.9, 1.0, 1.1
+    (Table 4.8's 10 % load change); fault duration 20, 25, ..., 50 ms, i.e. clearings inside the
+    window and at its end (any later clearing leaves the window as at 50 ms); fault resistance
+    0, 0.0025, 0.005 pu (0-0.115 ohm); all four fault types. ``held_out``: the same ranges drawn
+    uniformly with another seed (durations up to 100 ms), so no value sits on a grid point.
+    ``outside_low``, ``outside_high``: load and resistance beyond the ranges, durations shorter
+    than the grid's (low) or the dissertation's 100-200 ms (high) (``OUTSIDE``). ``quick``:
+    three-phase faults only and coarse grids.
     """
     codes = (0,) if quick else FAULT_CODES
-    common = {"codes": codes, "progress": progress}
+    common = {"codes": codes, "progress": progress, "window": window}
     out = {"dissertation": generate_dataset(case, codes=(0,), n_loads=1, load_range=(1.0, 1.0), n_clearings=1,
-                                            clearing_range=(0.1, 0.1), n_impedances=1, impedance_range=(0.0, 0.0),
-                                            seed=seed, progress=progress)}
+                                            clearing_range=(0.05, 0.05), n_impedances=1, impedance_range=(0.0, 0.0),
+                                            seed=seed, window=window, progress=progress)}
     grid = (2, 3, 2) if quick else (3, 7, 3)
     out["train"] = generate_dataset(case, n_loads=grid[0], n_clearings=grid[1], n_impedances=grid[2], seed=seed,
                                     **RANGES, **common)
@@ -760,7 +782,7 @@ def _write_report(path, case, quick, sets, metrics, timings, files):
 
 
 def build_reference(case: str, out_dir, *, quick: bool = False, seed: int = 0, models_dir=None,
-                    faithful_epochs: int = None, progress: bool = True) -> dict:
+                    faithful_epochs: int = None, window: str = "hold", progress: bool = True) -> dict:
     """Generate the data, train both architectures for every DG of ``case``, evaluate, report.
 
     Data: :func:`reference_datasets`. The modern net of each DG is trained on ``train``; the
@@ -779,7 +801,7 @@ def build_reference(case: str, out_dir, *, quick: bool = False, seed: int = 0, m
         faithful_epochs = 500 if quick else 20000
     timings = {}
     t0 = time.perf_counter()
-    sets = reference_datasets(case, quick=quick, seed=seed, progress=progress)
+    sets = reference_datasets(case, quick=quick, seed=seed, window=window, progress=progress)
     timings["data"] = round(time.perf_counter() - t0, 1)
     for name, ds in sets.items():
         ds.save(out / "data" / name)
@@ -806,7 +828,7 @@ def build_reference(case: str, out_dir, *, quick: bool = False, seed: int = 0, m
         confusions[(arch, gen)] = m["held_out"]
     timings["total"] = round(time.perf_counter() - t0, 1)
     summary = {"format": "dgenv-classifier-metrics", "schema_version": SCHEMA_VERSION, "case": case, "quick": quick,
-               "seed": seed, "faithful_epochs": faithful_epochs, "timings_s": timings,
+               "seed": seed, "faithful_epochs": faithful_epochs, "window": window, "timings_s": timings,
                "datasets": {k: {"n": v.n, "settings": v.settings} for k, v in sets.items()}, "models": metrics}
     _atomic_write(out / "metrics.json", lambda fh: json.dump(summary, fh, indent=1), binary=False)
     _plot_confusions(confusions, out / "confusion.png", f"{case}: held-out variations (rows normalised)")
@@ -817,10 +839,12 @@ def build_reference(case: str, out_dir, *, quick: bool = False, seed: int = 0, m
 # ---------------- command line ----------------
 def cmd_classifier(args) -> int:
     if args.action == "build":
+        if args.threads < 0:
+            raise ValueError(f"--threads: must be >= 0, got {args.threads}")
         if args.threads:
             torch.set_num_threads(args.threads)
         s = build_reference(args.case, args.out, quick=args.quick, seed=args.seed, models_dir=args.models_dir,
-                            faithful_epochs=args.faithful_epochs, progress=not args.no_progress)
+                            faithful_epochs=args.faithful_epochs, window=args.window, progress=not args.no_progress)
         for key, m in s["models"].items():
             print(f"{key}: " + ", ".join(f"{name} {_fmt(m[name]['accuracy'])}" for name in SET_NAMES))
         print(f"wrote {Path(args.out) / 'report.md'} ({s['timings_s']['total']} s)")
@@ -850,7 +874,11 @@ def add_cli(sub) -> None:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--faithful-epochs", type=int,
                    help="epoch cap of the Table 4.7 trainer (default 20000, quick 500; Table 4.7: 100000)")
-    b.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    b.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1: the nets are small; 0: torch's default)")
+    b.add_argument("--window", choices=WINDOW_METHODS, default="hold",
+                   help="how the 80 samples are taken from the record (hold: causal, the default; linear: "
+                        "interpolation, as the first shipped models)")
     b.add_argument("--no-progress", action="store_true", help="no progress bars")
     e = act.add_parser("eval", help="evaluate a saved classifier on a saved dataset")
     e.add_argument("model", help="classifier .pt (with its .json sidecar)")

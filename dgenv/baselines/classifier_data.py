@@ -13,14 +13,18 @@ distinct fault bus (:func:`fault_lines` checks this against ``del_line``).
 
 The window (:func:`voltage_window`): 80 samples every ``WINDOW_S / 80 = 0.625`` ms from the
 fault onset, ``t_on + k * 0.625 ms`` for k = 0..79, so the last sample is 49.4 ms after the
-onset: "less than 50 msec" of local voltage (section 3.5 D). The samples are linear
-interpolations of the simulator's record on its own grid (2.5 ms on ``ieee37_3mt``, 5 ms on
-``ieee37_2mt``: ``Simulator(system).dt``). Reason: a local agent running inside a
-:class:`~dgenv.sim.engine.Simulator` at its default step sees exactly that record, so training
-data and deployment share one pipeline; the 0.625 ms grid keeps the input size of Table 4.7.
-The record at the onset instant is the post-fault state (the engine's records are
-right-continuous), so only samples at or after ``t_on`` are used. docs/classifier.md gives the
-measured difference to a simulation at a native 0.625 ms step.
+onset: "less than 50 msec" of local voltage (section 3.5 D), taken from the simulator's record
+on its own grid (2.5 ms on ``ieee37_3mt``, 5 ms on ``ieee37_2mt``: ``Simulator(system).dt``),
+because a local agent running inside a :class:`~dgenv.sim.engine.Simulator` at its default
+step sees exactly that record; the 0.625 ms grid keeps the input size of Table 4.7. The record
+at the onset instant is the post-fault state (the engine's records are right-continuous) and
+is the first sample. ``method="hold"`` (the default) takes the latest record at or before each
+sample time, so no sample depends on the record after it (a clearing at 50 ms stays out of the
+window); ``method="linear"`` interpolates between records, as the first shipped models were
+trained (it lets a clearing at exactly 50 ms reach the last samples). A dataset and a model
+record which one made their windows (``settings["window"]``, ``FaultClassifier.window_method``;
+files without it are ``"linear"``), and ``FaultClassifier.window`` applies the model's own.
+docs/classifier.md gives the measured difference to a simulation at a native 0.625 ms step.
 
 :func:`generate_dataset` varies the operating point (every load scaled, new power flow: one
 :class:`~dgenv.sim.engine.Simulator` per load level, all fault scenarios of that level in one
@@ -34,8 +38,6 @@ schema version; both are written atomically.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,6 +53,8 @@ SAMPLE_S = WINDOW_S / WINDOW_SAMPLES   # 0.625 ms
 FAULT_CODES = (0, 1, 2, 3)   # PST codes (SPEC 3): 3-phase-ground, line-ground, line-line-ground, line-line
 DEL_LINE = (13, 17, 20, 22, 23, 25, 26, 29, 30, 31, 32, 33, 35, 36)   # Appendix E, 1-based in Table B.1
 FEEDER_CASES = ("ieee37_2mt", "ieee37_3mt", "ieee37_mt_sofc")
+WINDOW_METHODS = ("hold", "linear")   # see voltage_window; "linear" is what files without the field used
+ONSET_TOL = 1e-6                      # s: how close t_on must be to a record time
 
 
 def table_b1_lines() -> list:
@@ -87,28 +91,35 @@ def fault_lines(case: str) -> list:
     return kept
 
 
-def voltage_window(t, v, t_on: float, n_samples: int = WINDOW_SAMPLES, length: float = WINDOW_S) -> np.ndarray:
-    """Resample a recorded voltage onto the classifier's window.
+def voltage_window(t, v, t_on: float, n_samples: int = WINDOW_SAMPLES, length: float = WINDOW_S,
+                   method: str = "hold") -> np.ndarray:
+    """Sample a recorded voltage onto the classifier's window.
 
     ``t``: record times (s, increasing), shape (T,); ``v``: values (pu), shape (..., T);
-    ``t_on``: fault onset (s). Returns shape (..., n_samples): ``v`` at ``t_on + k * length /
-    n_samples`` (k = 0..n_samples-1) by linear interpolation between the record points at or
-    after ``t_on`` (the record at ``t_on`` is the post-fault state). Raises ValueError when the
-    record does not cover the window.
+    ``t_on``: fault onset (s), a record time (to 1 us). Returns shape (..., n_samples), the
+    values at ``tau_k = t_on + k * length / n_samples``, k = 0..n_samples-1: ``method="hold"``,
+    the latest record at or before ``tau_k`` (causal); ``method="linear"``, linear
+    interpolation between the records at or after ``t_on``. Raises ValueError when the record
+    does not hold the onset or does not reach the last sample.
     """
+    if method not in WINDOW_METHODS:
+        raise ValueError(f"method: must be one of {WINDOW_METHODS}, got {method!r}")
     t = np.asarray(t, dtype=float)
     v = np.asarray(v, dtype=float)
     if t.ndim != 1 or v.shape[-1:] != t.shape:
         raise ValueError(f"t, v: need t of shape (T,) and v of shape (..., T), got {t.shape} and {v.shape}")
-    if not isinstance(n_samples, int) or n_samples < 2:
+    if isinstance(n_samples, bool) or not isinstance(n_samples, int) or n_samples < 2:
         raise ValueError(f"n_samples: must be an integer >= 2, got {n_samples!r}")
-    keep = t >= t_on - 1e-9
-    ts = t[keep]
     targets = t_on + np.arange(n_samples) * (length / n_samples)
-    if ts.size < 2 or ts[0] > t_on + 1e-9 or ts[-1] < targets[-1] - 1e-9:
-        raise ValueError(f"t: the record ({t[0] if t.size else None} to {t[-1] if t.size else None} s) does not "
-                         f"cover the window {t_on} to {targets[-1]:.6f} s from its onset on")
-    vs = v[..., keep]
+    first = int(np.searchsorted(t, t_on - ONSET_TOL))
+    if first >= t.size or abs(t[first] - t_on) > ONSET_TOL or t[-1] < targets[-1] - ONSET_TOL:
+        raise ValueError(f"t: the record ({t[0] if t.size else None} to {t[-1] if t.size else None} s) must hold "
+                         f"the onset {t_on} s as a record point and reach {targets[-1]:.6f} s")
+    ts, vs = t[first:], v[..., first:]
+    if method == "hold":
+        return vs[..., np.searchsorted(ts, targets + ONSET_TOL, side="right") - 1]
+    if ts.size < 2:
+        raise ValueError("t: linear interpolation needs two records from the onset on")
     j = np.clip(np.searchsorted(ts, targets, side="right") - 1, 0, ts.size - 2)
     w = np.clip((targets - ts[j]) / (ts[j + 1] - ts[j]), 0.0, 1.0)
     return vs[..., j] * (1.0 - w) + vs[..., j + 1] * w
@@ -195,6 +206,14 @@ class Dataset:
         return int(self.X.shape[2])
 
     @property
+    def window_method(self) -> str:
+        """How the windows were sampled (:func:`voltage_window`): ``settings["window"]``, the
+        parts' common method for a concatenation, ``"linear"`` for files without the field."""
+        parts = self.settings.get("parts", [self.settings])
+        methods = {p.get("window", "linear") for p in parts}
+        return methods.pop() if len(methods) == 1 else "mixed"
+
+    @property
     def class_lines(self) -> list:
         """The classes as ``(a, b)`` tuples."""
         return [(int(a), int(b)) for a, b in self.classes]
@@ -223,8 +242,9 @@ class Dataset:
             raise ValueError("parts: need at least one dataset")
         first = parts[0]
         for p in parts[1:]:
-            if p.gens != first.gens or not np.array_equal(p.classes, first.classes) or p.n_samples != first.n_samples:
-                raise ValueError("parts: datasets differ in gens, classes or window length")
+            if p.gens != first.gens or not np.array_equal(p.classes, first.classes) or p.n_samples != first.n_samples \
+                    or p.window_method != first.window_method:
+                raise ValueError("parts: datasets differ in gens, classes, window length or window method")
         cat = {name: np.concatenate([getattr(p, name) for p in parts]) for name in Dataset.ARRAYS[:6]}
         return Dataset(**cat, classes=first.classes, gens=first.gens, settings={"parts": [p.settings for p in parts]})
 
@@ -250,18 +270,11 @@ def _paths(path):
 
 
 def _atomic_write(path: Path, writer, binary: bool) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8"})) as fh:
-            writer(fh)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """``writer(fh)`` into ``path`` through :func:`dgenv.atomic.atomic_open` (temp file, fsync, rename)."""
+    from ..atomic import atomic_open
+
+    with atomic_open(path, "wb" if binary else "w") as fh:
+        writer(fh)
 
 
 def load_dataset(path) -> Dataset:
@@ -318,9 +331,9 @@ def _gens_of(case, gen):
 
 def generate_dataset(case: str, gen=None, *, lines=None, codes=FAULT_CODES, sampling: str = "grid",
                      n_loads: int = 3, n_clearings: int = 7, n_impedances: int = 3, n_variations: int = 3,
-                     seed: int = 0, load_range=(0.9, 1.1), clearing_range=(0.025, 0.055),
+                     seed: int = 0, load_range=(0.9, 1.1), clearing_range=(0.02, 0.05),
                      impedance_range=(0.0, 0.005), t_on: float = 0.1, mode: str = "trip", dt=None,
-                     progress: bool = True) -> Dataset:
+                     window: str = "hold", progress: bool = True) -> Dataset:
     """Simulate every fault class of ``case`` and collect the DGs' voltage windows.
 
     ``gen``: a DG id, a list of them, or None for every DG (the windows of all DGs come from the
@@ -333,7 +346,8 @@ def generate_dataset(case: str, gen=None, *, lines=None, codes=FAULT_CODES, samp
     ``numpy.random.default_rng(seed)``. Faults start at ``t_on`` (s) and are cleared in ``mode``
     (SPEC 3); DG dispatch is held at its scheduled value (the substation takes the load
     change). ``dt``: integration step (default: the case's, ``choose_step``); ``t_on`` must be a
-    multiple of it, so that the onset is a record point. The defaults are the training grid of
+    multiple of it, so that the onset is a record point. ``window``: the :func:`voltage_window`
+    method. The defaults are the training grid of
     :func:`dgenv.baselines.classifier.reference_datasets`. A run that stops
     inside the window (status not ok) is dropped and counted in ``settings["dropped"]``.
     """
@@ -372,6 +386,8 @@ def generate_dataset(case: str, gen=None, *, lines=None, codes=FAULT_CODES, samp
         raise ValueError(f"sampling: must be 'grid' or 'random', got {sampling!r}")
     if not (isinstance(t_on, (int, float)) and np.isfinite(t_on) and t_on >= 0):
         raise ValueError(f"t_on: must be a finite time >= 0 s, got {t_on!r}")
+    if window not in WINDOW_METHODS:
+        raise ValueError(f"window: must be one of {WINDOW_METHODS}, got {window!r}")
 
     parts = {k: [] for k in ("X", "y_line", "y_code", "load_scale", "clearing", "r_fault")}
     dropped, step = 0, None
@@ -401,7 +417,7 @@ def generate_dataset(case: str, gen=None, *, lines=None, codes=FAULT_CODES, samp
         t_end = (np.ceil((t_on + WINDOW_S) / sim.dt - 1e-9) + 1) * sim.dt
         traj = sim.run(float(t_end))
         vt = np.moveaxis(traj.vt[:, :, gidx], 1, -1)            # (B, G, T)
-        win = voltage_window(traj.t, vt, t_on)
+        win = voltage_window(traj.t, vt, t_on, method=window)
         ok = (sim.status == 0) & np.all(np.isfinite(win), axis=(1, 2))
         dropped += int((~ok).sum())
         arr = np.array(rows, dtype=float)
@@ -415,7 +431,7 @@ def generate_dataset(case: str, gen=None, *, lines=None, codes=FAULT_CODES, samp
     settings = {"case": case, "gens": gens, "lines": [list(ln) for ln in lines], "codes": list(codes),
                 "sampling": sampling, "n_loads": n_loads, "seed": int(seed),
                 "load_range": [lo_l, hi_l], "clearing_range": [lo_c, hi_c], "impedance_range": [lo_r, hi_r],
-                "loads": [float(x) for x in loads], "t_on": float(t_on), "mode": mode, "dt": step,
+                "loads": [float(x) for x in loads], "t_on": float(t_on), "mode": mode, "dt": step, "window": window,
                 "window_samples": WINDOW_SAMPLES, "window_s": WINDOW_S, "impedance": "fault resistance r, x = 0",
                 "dispatch_scale": 1.0, "dropped": dropped, "generation_s": round(time.perf_counter() - t0, 3)}
     if sampling == "grid":
