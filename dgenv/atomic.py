@@ -19,15 +19,18 @@ def _umask() -> int:
 
 
 @contextmanager
-def atomic_open(path, mode: str = "w"):
-    """``with atomic_open(path) as fh: ...`` writes ``path`` atomically (``mode`` "w" or "wb")."""
+def atomic_open(path, mode: str = "w", newline: str | None = None):
+    """``with atomic_open(path) as fh: ...`` writes ``path`` atomically (``mode`` "w" or "wb";
+    ``newline`` as for :func:`open`, text mode only)."""
     if mode not in ("w", "wb"):
         raise ValueError(f"mode: must be 'w' or 'wb', got {mode!r}")
+    if mode == "wb" and newline is not None:
+        raise ValueError(f"newline: binary mode takes none, got {newline!r}")
     directory = os.path.dirname(os.path.abspath(path)) or "."
     os.makedirs(directory, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=".", suffix=".tmp")
     try:
-        with os.fdopen(fd, mode) as fh:
+        with os.fdopen(fd, mode, newline=newline) as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
@@ -39,6 +42,7 @@ def atomic_open(path, mode: str = "w"):
         raise
 
 
-def write_text_atomic(path, text: str) -> None:
-    with atomic_open(path) as fh:
+def write_text_atomic(path, text: str, newline: str | None = None) -> None:
+    """Write ``text`` to ``path`` atomically (``newline`` as for :func:`open`)."""
+    with atomic_open(path, newline=newline) as fh:
         fh.write(text)

@@ -66,13 +66,13 @@ import csv
 import io
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from typing import Iterable, Optional, Sequence
 
 import numpy as np
 import scipy.linalg
 
+from .atomic import write_text_atomic
 from .sim import layout as L
 from .sim.jit import jit
 from .sim.kernel import _evaluate
@@ -553,19 +553,8 @@ class SmallSignalResult:
         return buf.getvalue()
 
     def to_csv(self, path, top: int = 3) -> None:
-        """Write :meth:`csv_text` to ``path`` atomically (temporary file, then ``os.replace``)."""
-        path = os.fspath(path)
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), prefix=".eig.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", newline="") as fh:
-                fh.write(self.csv_text(top))
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
+        """Write :meth:`csv_text` to ``path`` atomically (:func:`dgenv.atomic.write_text_atomic`)."""
+        write_text_atomic(path, self.csv_text(top), newline="")
 
     def table(self, top: int = 3, only=None) -> str:
         """Human-readable mode table (``only``: indices to show, default all)."""

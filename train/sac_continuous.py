@@ -17,8 +17,8 @@ disconnects DGs often in its first episodes.
 
 from __future__ import annotations
 
+from train.common import DEFAULTS
 from train.ppo_central import train_central
-from train.ppo_shared import DEFAULTS
 
 SAC_DEFAULTS = {"learning_rate": 3e-4, "buffer_size": 100_000, "learning_starts": 1000, "batch_size": 256,
                 "tau": 0.005, "gamma": 0.99, "train_freq": 1, "gradient_steps": 1}

@@ -74,11 +74,11 @@ What the export does (checked against the ANDES 2.0.0 sources):
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from typing import Any
 
 import numpy as np
+
+from ..atomic import write_text_atomic
 
 __all__ = ["to_andes", "write_andes", "export_maps", "as_dict", "ANDES_FIELDS",
            "DROPPED_MODELS", "load_weights"]
@@ -426,18 +426,5 @@ def write_andes(case: dict, path, *, load_model=None) -> list[str]:
     """Write ``to_andes(case)`` to ``path`` (JSON, atomically: a temporary file in the same
     folder, then ``os.replace``). Returns the warnings."""
     out, warnings = to_andes(case, load_model=load_model)
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".andes_export.", suffix=".json", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(out, f, indent=1)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    write_text_atomic(path, json.dumps(out, indent=1) + "\n")
     return warnings
