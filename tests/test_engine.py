@@ -160,7 +160,9 @@ def test_bad_inputs_raise_clear_errors(cases):
         sim.set_param("IEEEST", "PSS_MT1", "LSMIN", 5.0)
     assert sim.get_param("IEEEST", "PSS_MT1", "LSMIN")[0] < 0     # the bad value was not kept
     with pytest.raises(ValueError, match="dt"):
-        Simulator(case, dt=0.01)                                   # too coarse for the LFPI anti-windup
+        Simulator(case, dt=0.06)                                   # beyond the 50 ms ceiling
+    with pytest.raises(ValueError, match="kw"):
+        sim.set_param("LFPI", "LFPI_MT1", "kw", -5.0)              # a negative anti-windup rate
     with pytest.raises(ValueError, match="past"):
         sim.advance(0.2)
         sim.add_events([Fault(5, 0.1, 0.3)])
@@ -172,7 +174,7 @@ def test_default_step_follows_the_models(cases):
 
     assert Simulator(cases("wscc9"), record="none").dt == 0.005
     sim = Simulator(cases("ieee37_3mt"), record="none")
-    assert sim.dt == 0.0025                      # LFPI kw = 1000*0.8577: dt*kw <= 2.5
+    assert sim.dt == 0.005                       # the LFPI anti-windup (kw = 858 1/s) sets no bound
     system = sim.system
     system.exc[:, L.E_SEXS_TE] = 0.0004          # a much faster exciter asks for a smaller step
     assert choose_step(system) == 0.0005
@@ -210,3 +212,35 @@ def test_reactive_power_record_matches_the_power_flow(cases):
         assert tr.pe[0, -1, g] == pytest.approx(s0.real, abs=1e-6)
         assert tr.qe[0, -1, g] == pytest.approx(s0.imag, abs=1e-6)
     assert np.abs(tr.qe[0, 0]).max() > 0.01          # not trivially zero
+
+
+def test_etd_weights_are_classical_rk4_at_zero_and_continuous():
+    from dgenv.sim.models.lfpi import etd_coefficients
+
+    e, q, f1, f2, f3 = etd_coefficients(0.0, 0.01)
+    assert (e, q) == (1.0, 0.005) and np.allclose([f1, f2, f3], 1 / 6, rtol=0, atol=1e-15)
+    for z in (-0.2499999, -0.2500001, -4.29, -40.0):         # the series/closed-form switch at |z| = 0.25
+        e, q, f1, f2, f3 = etd_coefficients(z, 1.0)
+        assert abs(e + (-z) * (f1 + 4 * f2 + f3) - 1.0) < 1e-12    # N = kw*xi, constant xi: kept exactly
+        assert abs(q - (np.exp(z / 2) - 1) / z) < 1e-12
+    lo, hi = etd_coefficients(-0.2499999, 1.0), etd_coefficients(-0.2500001, 1.0)
+    assert np.allclose(lo, hi, rtol=0, atol=5e-7)                # z differs by 2e-7, slopes are O(1)
+
+
+def test_saturated_lfpi_at_5ms_tracks_a_small_step_run(cases):
+    """A 150 ms fault at bus 15 drives MT3's PI (kw = 858 1/s: classical RK4 needs dt <= 3.2 ms)
+    into its upper limit; the exponential treatment at 5 ms follows a 0.25 ms run."""
+    runs = {}
+    for dt in (0.005, 0.00025):
+        sim = Simulator(cases("ieee37_3mt"), dt=dt, record="gens", record_every=round(0.005 / dt))
+        sim.add_events([Fault(15, 0.1, 0.25)])
+        xi_max = 0.0
+        for _ in range(150):
+            sim.advance(0.02)
+            xi_max = max(xi_max, sim.x[0, 2, L.X_GOV + 4])
+        runs[dt] = (sim.trajectory(), xi_max, sim.status[0])
+    (fine, xi_fine, st_fine), (coarse, _, st_coarse) = runs[0.00025], runs[0.005]
+    assert st_fine == st_coarse == 0
+    assert xi_fine > sim.gov[0, 2, L.G_PI_UMAX] + 0.3            # the PI integrator was deep in saturation
+    assert np.degrees(np.abs(coarse.delta - fine.delta)).max() < 0.3
+    assert np.abs(coarse.omega - fine.omega).max() < 1e-4

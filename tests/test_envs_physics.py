@@ -70,7 +70,8 @@ def test_disconnect_trips_the_dg_and_its_power_goes_to_zero():
     assert obs["MT1"][4 * W] == 0.0                                            # connection channel
     sim = env.core.entry[0].sim
     assert sim._cond[0].gen_on == (False, True)
-    assert rew["MT1"] == pytest.approx(-1.0)             # the disconnection penalty, no J while tripped
+    lost = env.cfg.horizon - 21 * env.cfg.control_interval   # the rest of the horizon, generation lost
+    assert rew["MT1"] == pytest.approx(-1.0 - lost)      # w_disconnect + w_offline * lost; no J while tripped
     for _ in range(30):
         env.step({"MT2": 0})
     # the same trip in a plain Simulator gives MT2 the same electrical power

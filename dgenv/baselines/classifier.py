@@ -47,6 +47,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from ..sidecar import read_sidecar
 from .classifier_data import (FAULT_CODES, FEEDER_CASES, WINDOW_METHODS, WINDOW_S, WINDOW_SAMPLES, Dataset,
                               _atomic_write, generate_dataset, load_dataset, table_b1_lines, voltage_window)
 
@@ -276,14 +277,7 @@ def load_classifier(path) -> FaultClassifier:
     for p in (pt, side):
         if not p.is_file():
             raise ValueError(f"path: {p} does not exist (a classifier is a .pt with its .json sidecar)")
-    try:
-        meta = json.loads(side.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"sidecar: {side} is not valid JSON ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise ValueError(f"format: {side} is not a {FORMAT} sidecar")
-    if meta.get("schema_version") != SCHEMA_VERSION:
-        raise ValueError(f"schema_version: {side} has {meta.get('schema_version')!r}, this code reads {SCHEMA_VERSION}")
+    meta = read_sidecar(side, FORMAT, SCHEMA_VERSION)
     for key in ("arch", "case", "gen", "classes", "codes", "n_samples", "hidden", "threshold"):
         if key not in meta:
             raise ValueError(f"{key}: missing from {side}")

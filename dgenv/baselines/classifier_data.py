@@ -45,6 +45,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from ..sidecar import read_sidecar
+
 FORMAT = "dgenv-classifier-dataset"
 SCHEMA_VERSION = 1
 WINDOW_SAMPLES = 80          # Table 4.7 / Appendix E ``data_acc = 80``
@@ -53,6 +55,7 @@ SAMPLE_S = WINDOW_S / WINDOW_SAMPLES   # 0.625 ms
 FAULT_CODES = (0, 1, 2, 3)   # PST codes (SPEC 3): 3-phase-ground, line-ground, line-line-ground, line-line
 DEL_LINE = (13, 17, 20, 22, 23, 25, 26, 29, 30, 31, 32, 33, 35, 36)   # Appendix E, 1-based in Table B.1
 FEEDER_CASES = ("ieee37_2mt", "ieee37_3mt", "ieee37_mt_sofc")
+NETWORK_CASES = ("aens",)    # classes from the case's own network (fault_lines), not Table B.1
 WINDOW_METHODS = ("hold", "linear")   # see voltage_window; "linear" is what files without the field used
 ONSET_TOL = 1e-6                      # s: how close t_on must be to a record time
 
@@ -75,12 +78,27 @@ def table_b1_lines() -> list:
 def fault_lines(case: str) -> list:
     """The classifier's classes for ``case``: the 22 lines of Appendix E, in Table B.1 order.
 
-    Defined for the IEEE 37-node feeder cases (``FEEDER_CASES``); pass ``lines=`` explicitly to
+    Defined for the IEEE 37-node feeder cases (``FEEDER_CASES``) and, by the same rule applied
+    to the case's own network, for ``NETWORK_CASES`` (the ship: chapter 5's "similar to Table
+    4.7"): the first in-service line of each distinct fault bus (the line's from-bus, not an
+    infinite bus), in the network's line order (``aens``: 1-2, 2-3, 3-4, 11-12, 12-13, 13-14;
+    the bus-tie 1-11 starts at bus 1 like 1-2). Pass ``lines=`` explicitly to
     :func:`generate_dataset` for any other case.
     """
+    if case in NETWORK_CASES:
+        from ..scenarios import system_for
+
+        system = system_for(case)
+        net, first_per_bus = system.net, {}
+        slack = {net.bus_ids[i] for i in system.infinite_bus}
+        for k in range(len(net.line_ids)):
+            a, b = int(net.bus_ids[net.line_from[k]]), int(net.bus_ids[net.line_to[k]])
+            if net.line_in_service[k] and a not in slack:
+                first_per_bus.setdefault(a, (a, b))
+        return list(first_per_bus.values())
     if case not in FEEDER_CASES:
-        raise ValueError(f"case: the Appendix E classes are defined for the feeder cases {FEEDER_CASES}, "
-                         f"not {case!r}; pass lines=[(a, b), ...]")
+        raise ValueError(f"case: the Appendix E classes are defined for the feeder cases {FEEDER_CASES} "
+                         f"and {NETWORK_CASES}, not {case!r}; pass lines=[(a, b), ...]")
     all_lines = table_b1_lines()
     kept = [ln for i, ln in enumerate(all_lines, start=1) if i not in DEL_LINE]
     first_per_bus = {}
@@ -287,14 +305,7 @@ def load_dataset(path) -> Dataset:
     for p in (npz, side):
         if not p.is_file():
             raise ValueError(f"path: {p} does not exist (a dataset is a .npz with its .json sidecar)")
-    try:
-        meta = json.loads(side.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"sidecar: {side} is not valid JSON ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise ValueError(f"format: {side} is not a {FORMAT} sidecar")
-    if meta.get("schema_version") != SCHEMA_VERSION:
-        raise ValueError(f"schema_version: {side} has {meta.get('schema_version')!r}, this code reads {SCHEMA_VERSION}")
+    meta = read_sidecar(side, FORMAT, SCHEMA_VERSION)
     try:
         z = np.load(npz, allow_pickle=False)
         if not isinstance(z, np.lib.npyio.NpzFile):
@@ -319,7 +330,9 @@ def load_dataset(path) -> Dataset:
 def _gens_of(case, gen):
     from ..scenarios import system_for
 
-    all_gens = [str(g) for g in system_for(case).gen_ids]
+    system = system_for(case)
+    motors = {r["idx"] for r in system.case.records("Motor3")}     # a motor is no DG (aens: IM_P, IM_S)
+    all_gens = [str(g) for g in system.gen_ids if g not in motors]
     if gen is None:
         return all_gens
     wanted = [gen] if isinstance(gen, str) else list(gen)
@@ -345,7 +358,8 @@ def generate_dataset(case: str, gen=None, *, lines=None, codes=FAULT_CODES, samp
     load), ``n_variations`` (duration, resistance) pairs, all uniform in the ranges, from
     ``numpy.random.default_rng(seed)``. Faults start at ``t_on`` (s) and are cleared in ``mode``
     (SPEC 3); DG dispatch is held at its scheduled value (the substation takes the load
-    change). ``dt``: integration step (default: the case's, ``choose_step``); ``t_on`` must be a
+    change), except in a case without an infinite bus (``aens``), where it scales with the load
+    (``settings["dispatch_scale"] = "load_scale"``). ``dt``: integration step (default: the case's, ``choose_step``); ``t_on`` must be a
     multiple of it, so that the onset is a record point. ``window``: the :func:`voltage_window`
     method. The defaults are the training grid of
     :func:`dgenv.baselines.classifier.reference_datasets`. A run that stops
@@ -391,9 +405,12 @@ def generate_dataset(case: str, gen=None, *, lines=None, codes=FAULT_CODES, samp
 
     parts = {k: [] for k in ("X", "y_line", "y_code", "load_scale", "clearing", "r_fault")}
     dropped, step = 0, None
+    # Without an infinite bus (aens) nothing else can take a load change: the DGs' dispatch
+    # scales with the load (the ship's generators share it; above 1.17 x they exceed their rating).
+    follow = not len(system_for(case).infinite_bus)
     bar = tqdm(loads, desc=f"classifier data {case}", unit="op", disable=not progress)
     for load in bar:
-        system = system_for(case, float(load))
+        system = system_for(case, float(load), float(load) if follow else 1.0)
         gidx = [list(map(str, system.gen_ids)).index(g) for g in gens]
         rows = []
         for k in range(len(lines)):
@@ -433,7 +450,7 @@ def generate_dataset(case: str, gen=None, *, lines=None, codes=FAULT_CODES, samp
                 "load_range": [lo_l, hi_l], "clearing_range": [lo_c, hi_c], "impedance_range": [lo_r, hi_r],
                 "loads": [float(x) for x in loads], "t_on": float(t_on), "mode": mode, "dt": step, "window": window,
                 "window_samples": WINDOW_SAMPLES, "window_s": WINDOW_S, "impedance": "fault resistance r, x = 0",
-                "dispatch_scale": 1.0, "dropped": dropped, "generation_s": round(time.perf_counter() - t0, 3)}
+                "dispatch_scale": "load_scale" if follow else 1.0, "dropped": dropped, "generation_s": round(time.perf_counter() - t0, 3)}
     if sampling == "grid":
         settings.update(n_clearings=int(n_clearings), n_impedances=int(n_impedances))
     else:

@@ -205,6 +205,8 @@ def post_step(idx, vt, om, pe, qe, delta, jspeed, stopped, cur, lab_tab, inf_tab
         for a in range(A):
             if disc[b, a]:
                 reward[b, a] -= w_disconnect
+                if not allow_reconnect:         # final: the generation is lost for the rest of the horizon
+                    reward[b, a] -= w_offline * max(n_steps - steps[b], 0.0) * interval
             if allow_reconnect and live[b, a] and not conn[b, a]:
                 reward[b, a] -= w_offline * interval
             t = live[b, a] and (failure or (disc[b, a] and agent_death and not allow_reconnect))

@@ -1,21 +1,35 @@
 """Rewards, penalties and the IEEE 1547-2018 voltage ride-through envelope.
 
-Reward of agent ``i`` for one control interval ``[t, t + T]``::
+Reward of agent ``i`` for one control interval ``[t, t + T]`` (horizon ``H``)::
 
     r_i = - w_speed * (J_LCA,i(t + T) - J_LCA,i(t))          while its DG is connected
           - w_disconnect                                    in the interval it disconnects
-          - w_offline * T                                   per interval spent disconnected
+          - w_offline * (H - t - T)                         in that interval too, when a
+                                                            disconnection is final (no
+                                                            reconnection): the lost generation
+          - w_offline * T                                   per interval spent disconnected,
+                                                            when reconnection is allowed
           - w_voltage * (time outside the ride-through envelope in the interval, s)
           - w_instability                                   when the episode ends by loss of
                                                             synchronism, voltage collapse or
-                                                            divergence (every agent still in it)
+                                                            divergence (every agent still
+                                                            connected)
 
 ``J_LCA,i = integral (omega_i - 1)^2 dt`` is dissertation eq. 4.7 (pu^2 s), integrated by the
 engine at every step (``Simulator.j_speed``, trapezoidal). The default ``w_speed = 1e4`` reads
 it in percent^2 s, so that a cleared feeder fault gives terms of order 0.1-1 and the penalties
-below are comparable. Defaults: ``w_speed 1e4``, ``w_disconnect 1``, ``w_offline 1`` per second
-(only matters with reconnection allowed; otherwise a disconnected agent leaves the episode),
+below are comparable. Defaults: ``w_speed 1e4``, ``w_disconnect 1``, ``w_offline 1`` per second,
 ``w_voltage 10`` per second, ``w_instability 10``.
+
+**Disconnection against failure** (session 3): a disconnected DG's rotor is no longer part of
+the system, so its J_LCA stops counting; what a disconnection costs is the generation it takes
+away. That cost is ``w_offline`` per second offline in both modes: charged interval by interval
+when the DG may come back, and up front (the rest of the horizon) when it may not. A DG that
+trips at the first interval of a 5 s episode pays ``1 + 4.98 = 5.98``, more than riding through
+a typical cleared fault (J terms ~0.1-3) but less than the ``w_instability = 10`` of a failure:
+tripping pays only when loss of synchronism is more likely than not, as IEEE 1547's "trip when
+you cannot ride through" intends. Before this rule a trip cost 1 and spared the agent every later
+speed and instability penalty, and the shipped PPO policy learned to disconnect early (README).
 
 **Ride-through envelope** (:func:`envelope`; evaluated by ``_fast.ride_through_sample``): IEEE Std
 1547-2018, abnormal operating performance **Category II**, Table 15 (voltage ride-through requirements) with the default

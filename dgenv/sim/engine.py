@@ -18,8 +18,10 @@ Default step (:func:`choose_step`): the largest of 5, 4, 2.5, 2, 1 and 0.5 ms (a
 environments' 20 ms control interval) with ``dt <= 2 T_min`` for the smallest time constant
 ``T_min`` of the case's models, the machines' short-circuit transient and subtransient
 constants included (so ``|h*lambda| <= 2`` on the fastest decoupled mode, inside RK4's
-stability bound of 2.78, even when a fault at the terminals makes it that fast), ``dt * kw <= 2.5`` for every LFPI anti-windup gain, and ``dt * |lambda|max <= 2`` for the
-fastest eigenvalue of the linearisation at the initial point (RK4's stability bound is 2.78). Measured on ``ieee37_3mt`` without prime
+stability bound of 2.78, even when a fault at the terminals makes it that fast), and ``dt * |lambda|max <= 2`` for the
+fastest eigenvalue of the linearisation at the initial point (RK4's stability bound is 2.78).
+The LFPI anti-windup rate ``kw`` (858 1/s on ``ieee37_3mt``) sets no bound: the kernel
+integrates that state exponentially (``dgenv/sim/models/lfpi.py``). Measured on ``ieee37_3mt`` without prime
 movers: 5 ms gives a largest rotor-angle error of 0.08 degrees against a 0.125 ms reference,
 against 2.6 degrees for ANDES at its default 33 ms step (``dgenv bench``).
 """
@@ -34,6 +36,7 @@ from . import layout as L
 from .jit import jit
 from .kernel import (ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, _run_one, derivatives_at, record_point,
                      run_batch)
+from .events import GenSwitch
 from .system import DynamicSystem
 from .trajectory import Trajectory
 
@@ -44,6 +47,10 @@ STATUS_TEXT = {ST_OK: "ok", ST_NONFINITE: "diverged (non-finite state)",
                ST_PARKED: "parked (not integrated until reset)"}
 RECORD_MODES = ("all", "gens", "none")
 STEP_CANDIDATES = (0.005, 0.004, 0.0025, 0.002, 0.001, 0.0005)
+
+
+def _time_of(timed_action):
+    return timed_action[0]
 
 
 @jit
@@ -105,11 +112,9 @@ def choose_step(system) -> float:
     allc = np.concatenate(consts)
     allc = allc[allc > 0]
     t_min = allc.min() if allc.size else 1.0
-    kw = np.abs(gov[gov[:, L.G_PI_ON] > 0][:, L.G_PI_KW])
-    kw_max = kw.max() if kw.size else 0.0
     rate = _fastest_rate(system)
     for h in STEP_CANDIDATES:
-        if h <= 2.0 * t_min + 1e-12 and h * kw_max <= 2.5 and h * rate <= 2.0:
+        if h <= 2.0 * t_min + 1e-12 and h * rate <= 2.0:
             return h
     return STEP_CANDIDATES[-1]
 
@@ -164,13 +169,13 @@ class Simulator:
         self._pool = []
         self._pool_conds = []          # condition of each pool entry
         self._trans = {}               # (pool id, action) -> pool id after the action
+        self._validated = set()        # (pool id, action sequence) pairs add_events has checked
         self._stacked = None
         c0 = self._cond0 = sys_.initial_condition()
         self._cond = [c0] * batch
         self._cur = np.full(batch, self._pool_id(c0), dtype=np.int64)
         self._cond_k = [int(self._cur[0])] * batch     # pool id of self._cond[b]
         self._pending = [[] for _ in range(batch)]
-        self._check_dt()
         self._chunks = []
         self._last = None
         self._no_switch = None
@@ -185,7 +190,7 @@ class Simulator:
     def _scenarios(self, scenarios) -> np.ndarray:
         if scenarios is None:
             return np.arange(self.batch)
-        idx = np.atleast_1d(np.asarray(scenarios, dtype=int))
+        idx = np.atleast_1d(np.asarray(scenarios, dtype=np.int64))
         if idx.size and (idx.min() < 0 or idx.max() >= self.batch):
             raise IndexError(f"scenario index out of range [0, {self.batch})")
         return idx
@@ -198,11 +203,16 @@ class Simulator:
                 if t < self.t - 1e-12:
                     raise ValueError(f"{type(ev).__name__} at t={t} s is in the past (now t={self.t} s)")
                 acts.append((float(t), action))
-        probe = self._cond_k[0]
-        for _, action in sorted(acts, key=lambda a: a[0]):
-            probe = self._transition(probe, action)  # validates ids before anything is written
+        acts.sort(key=_time_of)
+        key = (self._cond_k[0], tuple(a for _, a in acts))
+        if key not in self._validated:           # validates ids before anything is written
+            probe = key[0]
+            for action in key[1]:
+                probe = self._transition(probe, action)
+            self._validated.add(key)
         for b in self._scenarios(scenarios):
-            self._pending[b] = sorted(self._pending[b] + acts, key=lambda a: a[0])
+            pend = self._pending[b]
+            self._pending[b] = acts.copy() if not pend else sorted(pend + acts, key=_time_of)
 
     def set_param(self, model: str, idx, field: str, values, scenarios=None) -> None:
         """Set a controller parameter (``IEEEST.KS``, ``LFPI.kp``, ``SEXS.K`` ...) per scenario."""
@@ -246,17 +256,11 @@ class Simulator:
             p = self.gov[b, g]
             if np.any(p[:, L.G_PI_UMIN] >= p[:, L.G_PI_UMAX]):
                 raise ValueError("LFPI: umin must be < umax")
-            self._check_dt()
-
-    def _check_dt(self):
-        kw = np.where(self.gov[:, :, L.G_PI_ON] > 0, np.abs(self.gov[:, :, L.G_PI_KW]), 0.0)
-        if kw.size and self.dt * kw.max() > 2.5:
-            raise ValueError(f"dt = {self.dt} s is too large for the LFPI anti-windup gain kw = {kw.max():.1f} 1/s: "
-                             f"RK4 needs dt*kw <= 2.5, i.e. dt <= {2.5 / kw.max():.5f} s")
+            if np.any(p[:, L.G_PI_KW] < 0):
+                raise ValueError("LFPI: kw must be >= 0 (the anti-windup rate, 1/s)")
 
     def set_online(self, gen, online: bool, scenarios=None) -> None:
         """Trip or reconnect machine ``gen`` now (between ``advance`` calls)."""
-        from .events import GenSwitch
         self.add_events([GenSwitch(gen, self.t, online=online)], scenarios)
 
     def resynchronise(self, gen, scenarios=None) -> None:

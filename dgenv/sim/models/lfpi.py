@@ -10,9 +10,17 @@ the turbine rating; it feeds the fuel demand ``Fd`` of a ROWEN prime mover::
     xi' = ki*e + kw*(Fd - u_raw)
 
 ``pref`` is the machine's power-flow dispatch unless changed. The back-calculation term makes
-the integrator stiff (rate ``kw``): the engine refuses a step ``dt`` with ``dt*kw > 2.5``
-(RK4's real-axis stability bound is 2.78).
+the integrator stiff while the output is limited: ``xi' = -kw*xi + ...`` with ``kw`` = 858 1/s
+on ``ieee37_3mt``'s MT3, a 1.2 ms time constant, which classical RK4 integrates stably only for
+``dt*kw <= 2.78``. The kernel therefore integrates ``xi`` with the exponential time-differencing
+form of RK4 (Cox and Matthews, "Exponential time differencing for stiff systems", J. Comput.
+Phys. 176 (2002) 430-455, eqs. 26-29) with ``-kw`` as the linear part, in and out of saturation:
+the relaxation at rate ``kw`` is then exact and unconditionally stable, a constant ``xi`` stays
+constant to round-off (``N = kw*xi`` integrates back to ``xi``), and with ``kw*dt -> 0`` the
+scheme is classical RK4. Checked against small-step runs in ``tests/test_engine.py``.
 """
+
+import math
 
 import numpy as np
 
@@ -51,6 +59,43 @@ def init_state(row: np.ndarray, pe0_sys: float, name: str) -> float:
         raise ValueError(f"LFPI {name}: steady fuel demand {fd0:.4f} outside [umin, umax]")
     row[L.G_PI_PREF] = pe0_sys / row[L.G_KT]
     return fd0
+
+
+@jit(inline="always")
+def _phis(z):
+    """``phi_1, phi_2, phi_3`` of ``z`` (``phi_k(z) = sum_j z**j/(j+k)!``); a series near 0."""
+    if abs(z) < 0.25:
+        p1, p2, p3 = 0.0, 0.0, 0.0
+        term = 1.0
+        fact1, fact2, fact3 = 1.0, 2.0, 6.0            # (j+1)!, (j+2)!, (j+3)! at j = 0
+        for j in range(12):
+            p1 += term / fact1
+            p2 += term / fact2
+            p3 += term / fact3
+            term *= z
+            fact1 *= j + 2
+            fact2 *= j + 3
+            fact3 *= j + 4
+        return p1, p2, p3
+    ez = math.exp(z)
+    p1 = (ez - 1.0) / z
+    p2 = (ez - 1.0 - z) / (z * z)
+    p3 = (ez - 1.0 - z - 0.5 * z * z) / (z * z * z)
+    return p1, p2, p3
+
+
+@jit(inline="always")
+def etd_coefficients(z, h):
+    """ETDRK4 weights for the linear part ``c`` with ``z = c*h`` (``c = -kw``).
+
+    Returns ``(exp(z), q, f1, f2, f3)``: the stages are ``a = exp(z/2)*u + q*N(u)`` (and alike
+    for ``b``, ``c``), ``q = (h/2)*phi_1(z/2)``, and the step is ``exp(z)*u + h*(f1*N(u) +
+    2*f2*(N(a) + N(b)) + f3*N(c))`` with ``f1 = phi_1 - 3 phi_2 + 4 phi_3``, ``f2 = phi_2 -
+    2 phi_3``, ``f3 = -phi_2 + 4 phi_3`` (all 1/6 at ``z = 0``: classical RK4).
+    """
+    p1, p2, p3 = _phis(z)
+    q1, _, _ = _phis(0.5 * z)
+    return math.exp(z), 0.5 * h * q1, p1 - 3.0 * p2 + 4.0 * p3, p2 - 2.0 * p3, -p2 + 4.0 * p3
 
 
 @jit(inline="always")

@@ -91,3 +91,29 @@ def zip_injection(v, s_i, s_p, vmin):
         y = np.conj(s_i) / vmin + np.conj(s_p) / (vmin * vmin)
         return -y * v
     return -(np.conj(s_i) * v / vm + np.conj(s_p / v))
+
+
+@jit(inline="always")
+def zip_injection_jacobian(v, s_i, s_p, vmin):
+    """:func:`zip_injection` and its real derivatives ``d(Re i, Im i)/d(Re v, Im v)``.
+
+    Returns ``(i, j11, j12, j21, j22)``. The load current is not an analytic function of ``v``
+    (it depends on ``|v|`` and ``conj(v)``), so the derivative is a real 2x2 map: the
+    constant-current share turns with the voltage angle only (``di = j*i_c*dtheta``), the
+    constant-power share follows ``conj(dv)`` (``di = conj(s_p)/conj(v)**2 * conj(dv)``), and
+    below ``vmin`` both are the constant admittance ``-y``.
+    """
+    vm = abs(v)
+    if vm < vmin:
+        y = np.conj(s_i) / vmin + np.conj(s_p) / (vmin * vmin)
+        return -y * v, -y.real, y.imag, -y.imag, -y.real
+    ic = -np.conj(s_i) * v / vm
+    ip = -np.conj(s_p / v)
+    b = 1j * ic
+    m2 = vm * vm
+    a = np.conj(s_p) / (np.conj(v) * np.conj(v))
+    j11 = -b.real * v.imag / m2 + a.real
+    j12 = b.real * v.real / m2 + a.imag
+    j21 = -b.imag * v.imag / m2 + a.imag
+    j22 = b.imag * v.real / m2 - a.real
+    return ic + ip, j11, j12, j21, j22
