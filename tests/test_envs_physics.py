@@ -304,3 +304,24 @@ def test_microturbine_reconnection_needs_synchronism():
     assert slip_hz > 0.3 and infos["MT1"]["action_mask"][7] == 0
     _, _, _, _, infos = env.step({"MT1": 7, "MT2": 0})
     assert infos["MT1"]["invalid_action"] and not infos["MT1"]["connected"]
+
+
+def test_tripping_the_ships_last_generator_is_a_blackout():
+    """Without an infinite bus the last DG's disconnection fails the episode (voltage collapse)."""
+    from dgenv.envs import aens_v0, ieee37_2mt_v0
+
+    env = aens_v0.parallel_env()
+    env.reset(seed=0)
+    a, b = env.possible_agents
+    trip = env.action_space(a).n - 1
+    _, rew, term, _, infos = env.step({a: trip, b: 0})
+    assert term[a] and not term[b] and infos[b]["verdict"] == "running"      # one generator left
+    _, rew, term, _, infos = env.step({b: trip})
+    assert term[b] and infos[b]["verdict"] == "voltage collapse"
+    w = env.core.cfg.weights
+    assert rew[b] <= -(w.w_disconnect + w.w_instability)
+    feeder = ieee37_2mt_v0.parallel_env()                                     # the substation carries on
+    feeder.reset(seed=0)
+    _, rew, term, _, infos = feeder.step({ag: 6 for ag in feeder.possible_agents})
+    assert all(term.values()) and infos["MT1"]["verdict"] == "all DGs disconnected"
+    assert rew["MT1"] > -10.0

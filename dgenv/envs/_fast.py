@@ -197,6 +197,15 @@ def post_step(idx, vt, om, pe, qe, delta, jspeed, stopped, cur, lab_tab, inf_tab
                 angle[b, a] = rel
         diverged = stopped[b]
         los = sep_deg[b] > los_deg
+        if not has_inf_any:
+            # without an infinite bus (the ship) the last DG to leave blacks the system out
+            left = False
+            still = False
+            for a in range(A):
+                left = left or disc[b, a]
+                still = still or (live[b, a] and conn[b, a])
+            if left and not still:
+                collapse = True
         failure = diverged or los or collapse or freq
         steps[b] += 1
         any_alive = False
@@ -210,7 +219,7 @@ def post_step(idx, vt, om, pe, qe, delta, jspeed, stopped, cur, lab_tab, inf_tab
             if allow_reconnect and live[b, a] and not conn[b, a]:
                 reward[b, a] -= w_offline * interval
             t = live[b, a] and (failure or (disc[b, a] and agent_death and not allow_reconnect))
-            if t and failure and conn[b, a]:
+            if t and failure and (conn[b, a] or disc[b, a]):      # connected during the interval
                 reward[b, a] -= w_instability
             tr = live[b, a] and not t and steps[b] >= n_steps
             term[b, a] = t

@@ -12,8 +12,11 @@ Reward of agent ``i`` for one control interval ``[t, t + T]`` (horizon ``H``)::
           - w_voltage * (time outside the ride-through envelope in the interval, s)
           - w_instability                                   when the episode ends by loss of
                                                             synchronism, voltage collapse or
-                                                            divergence (every agent still
-                                                            connected)
+                                                            divergence (every agent connected
+                                                            during the interval); in a system
+                                                            without an infinite bus (the ship)
+                                                            the last DG's disconnection is a
+                                                            blackout: a voltage collapse
 
 ``J_LCA,i = integral (omega_i - 1)^2 dt`` is dissertation eq. 4.7 (pu^2 s), integrated by the
 engine at every step (``Simulator.j_speed``, trapezoidal). The default ``w_speed = 1e4`` reads
