@@ -244,3 +244,18 @@ def test_saturated_lfpi_at_5ms_tracks_a_small_step_run(cases):
     assert xi_fine > sim.gov[0, 2, L.G_PI_UMAX] + 0.3            # the PI integrator was deep in saturation
     assert np.degrees(np.abs(coarse.delta - fine.delta)).max() < 0.3
     assert np.abs(coarse.omega - fine.omega).max() < 1e-4
+
+
+def test_a_tripped_microturbine_holds_its_speed_in_speed_mode(cases):
+    """With its breaker open the LFPI governs speed (reference 1 + wslip): bounded, then settled."""
+    sim = Simulator(cases("ieee37_3mt"), record="gens", record_every=20)
+    sim.advance(0.2)
+    sim.set_online("MT1", False)
+    tr = sim.run(90.0)
+    w = tr.omega[0, :, 0]
+    wslip = sim.gov[0, 0, L.G_PI_WSLIP]
+    assert sim.status[0] == 0 and 1.05 < w.max() < 1.2          # a full-load rejection, then braked
+    assert abs(w[-1] - (1.0 + wslip)) < 5e-4                    # isochronous on its reference
+    assert abs(tr.omega[0, -1, 1] - 1.0) < 1e-4                 # the grid-connected units are unmoved
+    with pytest.raises(ValueError, match="wti"):
+        sim.set_param("LFPI", "LFPI_MT1", "wti", 0.0)

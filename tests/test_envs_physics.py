@@ -300,7 +300,8 @@ def test_microturbine_reconnection_needs_synchronism():
         if slip_hz > 0.3:                               # IEEE 1547 Table 5: at most 0.3 Hz of slip
             assert infos["MT1"]["action_mask"][7] == 0
         assert rew["MT1"] == pytest.approx(-0.02)       # w_offline * T while disconnected
-    # the tripped unit runs up on its load-following governor: no synchronism, no reconnection
+    # the tripped unit overspeeds (full-load rejection; its speed mode brings it back only after
+    # about a minute, dgenv/sim/models/lfpi.py): no synchronism, no reconnection
     assert slip_hz > 0.3 and infos["MT1"]["action_mask"][7] == 0
     _, _, _, _, infos = env.step({"MT1": 7, "MT2": 0})
     assert infos["MT1"]["invalid_action"] and not infos["MT1"]["connected"]

@@ -258,6 +258,8 @@ class Simulator:
                 raise ValueError("LFPI: umin must be < umax")
             if np.any(p[:, L.G_PI_KW] < 0):
                 raise ValueError("LFPI: kw must be >= 0 (the anti-windup rate, 1/s)")
+            if np.any(p[:, L.G_PI_WS] <= 0) or np.any(p[:, L.G_PI_WTI] <= 0):
+                raise ValueError("LFPI: ws and wti (speed mode while disconnected) must be > 0")
 
     def set_online(self, gen, online: bool, scenarios=None) -> None:
         """Trip or reconnect machine ``gen`` now (between ``advance`` calls)."""

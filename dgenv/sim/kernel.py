@@ -187,7 +187,10 @@ def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v
             tm = gast.derivatives(x, dx, g, gp, omega)
         elif gtype == L.GOV_ROWEN:
             if gp[g, L.G_PI_ON] > 0.0:
-                fd, dxi = lfpi.output(x[g, L.X_GOV + 4], g, gp, pe)
+                if gon[g] > 0.0:
+                    fd, dxi = lfpi.output(x[g, L.X_GOV + 4], g, gp, pe)
+                else:
+                    fd, dxi = lfpi.islanded_output(x[g, L.X_GOV + 4], g, gp, omega)
             elif gp[g, L.G_RG_ON] > 0.0:
                 fd, dxi = rgov.output(x[g, L.X_GOV + 4], gp, g, omega)
             else:

@@ -52,7 +52,8 @@ G_RW_K6, G_RW_K3, G_RW_A, G_RW_B, G_RW_C, G_RW_TF, G_RW_KF = 13, 14, 15, 16, 17,
 G_RW_ECR, G_RW_TCD, G_RW_AF2, G_RW_BF2, G_RW_CF2, G_RW_FD0 = 20, 21, 22, 23, 24, 25
 G_PI_ON, G_PI_KP, G_PI_KI, G_PI_KW, G_PI_UMIN, G_PI_UMAX, G_PI_PREF = 26, 27, 28, 29, 30, 31, 32
 G_RG_ON, G_RG_W, G_RG_X, G_RG_Y, G_RG_Z, G_RG_FMIN, G_RG_FMAX = 33, 34, 35, 36, 37, 38, 39
-N_GOV = 40
+G_PI_WS, G_PI_WTI, G_PI_WSLIP = 40, 41, 42     # LFPI speed mode while the unit is disconnected
+N_GOV = 43
 GOV_NONE, GOV_GAST, GOV_ROWEN = 0, 1, 2
 
 # ---- states per machine slot ----
@@ -89,7 +90,7 @@ COLUMNS = {
     "RGOV": {"W": G_RG_W, "X": G_RG_X, "Y": G_RG_Y, "Z": G_RG_Z, "fmin": G_RG_FMIN, "fmax": G_RG_FMAX,
              "Fd0": G_RW_FD0},
     "LFPI": {"kp": G_PI_KP, "ki": G_PI_KI, "kw": G_PI_KW, "umin": G_PI_UMIN, "umax": G_PI_UMAX,
-             "pref": G_PI_PREF, "u": G_PI_ON},
+             "pref": G_PI_PREF, "u": G_PI_ON, "ws": G_PI_WS, "wti": G_PI_WTI, "wslip": G_PI_WSLIP},
 }
 FAMILY_OF = {"IEEEST": "pss", "SEXS": "exc", "EXST1": "exc", "GAST": "gov", "ROWEN": "gov", "LFPI": "gov",
              "RGOV": "gov",

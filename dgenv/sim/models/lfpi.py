@@ -9,7 +9,34 @@ the turbine rating; it feeds the fuel demand ``Fd`` of a ROWEN prime mover::
     u_raw = kp*e + xi,  Fd = clip(u_raw, umin, umax)
     xi' = ki*e + kw*(Fd - u_raw)
 
-``pref`` is the machine's power-flow dispatch unless changed. The back-calculation term makes
+``pref`` is the machine's power-flow dispatch unless changed.
+
+**Disconnected (speed mode).** With its breaker open the unit has no electrical power to
+follow, and the power loop would drive the fuel to ``umax`` and run the turbine up (to the
+1.5 pu overspeed range within seconds). A microturbine's controller leaves grid-connected
+(power) mode for stand-alone (speed) mode when its breaker opens; here the same integrator
+state ``xi`` carries over (bumpless) and the loop becomes a proportional-integral speed
+governor, Rowen's droop gain ``ws = W = 25`` (4 % droop; Rowen 1983, Fig. 1) with an integral
+time ``wti`` that makes it isochronous, on a reference ``1 + wslip``::
+
+    u = 1 + wslip - omega
+    u_raw = ws*u + xi,  Fd = clip(u_raw, 0, umax)
+    xi' = (ws/wti)*u + kw*(Fd - u_raw)
+
+The lower limit is 0 here, not ``umin``: ROWEN's no-load fuel ``K6`` is the physical floor
+(``Fd = 0`` gives zero torque at ``omega = 1``), and with ``umin = 0.001`` the unit could not
+settle below 1.005 pu (0.3 Hz). Measured on ``ieee37_3mt`` (MT1 tripped at 124.6 kW, H = 1.5 s):
+the speed peaks at 1.137 pu 1.7 s after the trip (the fuel system's 0.05 + 0.4 + 0.2 s of lags
+against a full-load rejection), then falls with the fuel at its floor, where only the turbine's
+speed term ``cf2 (1 - N)`` brakes it (about -0.026 pu torque at 1.13 pu): within 5 % after
+23 s, settled on ``1 + wslip`` after about a minute. A tripped microturbine therefore cannot be
+resynchronised within a 5 s episode; with a horizon of a minute or more it can. Before this
+mode the power loop held the fuel at ``umax`` and the speed of a tripped unit grew without bound
+(9e6 pu after 90 s: a disconnected machine does not stop a scenario).
+The small offset ``wslip`` (0.003 pu = 0.18 Hz at 60 Hz, inside IEEE 1547-2018 Table 5's
+0.3 Hz for units up to 500 kVA) is the synchroniser's slip: the unit's phase sweeps past the
+grid's every 5.6 s, so a synchro-check can close. Closing the breaker returns to power mode
+from the no-load fuel the speed loop settled on, and the power PI picks the load up again. The back-calculation term makes
 the integrator stiff while the output is limited: ``xi' = -kw*xi + ...`` with ``kw`` = 858 1/s
 on ``ieee37_3mt``'s MT3, a 1.2 ms time constant, which classical RK4 integrates stably only for
 ``dt*kw <= 2.78``. The kernel therefore integrates ``xi`` with the exponential time-differencing
@@ -38,6 +65,9 @@ SPEC = ModelSpec(
         Param("kw", -1.0, "1/s", "anti-windup gain (negative: 1000*ki)"),
         Param("umin", 0.001, "pu", "output lower limit"),
         Param("umax", 1.0, "pu", "output upper limit"),
+        Param("ws", 25.0, "pu/pu", "speed-mode gain while disconnected (1/droop)", positive=True),
+        Param("wti", 2.0, "s", "speed-mode integral time while disconnected", positive=True),
+        Param("wslip", 0.003, "pu", "speed-mode reference offset (synchroniser slip)", low=-0.05, high=0.05),
     ),
     links=(Link("gov", ("ROWEN",), "prime mover it drives"),),
     extra_check=lambda r: "umin must be < umax" if not r["umin"] < r["umax"] else None,
@@ -50,6 +80,7 @@ def fill_row(row: np.ndarray, rec: dict) -> None:
     row[L.G_PI_KP], row[L.G_PI_KI] = rec["kp"], rec["ki"]
     row[L.G_PI_KW] = rec["kw"] if rec["kw"] >= 0 else 1000.0 * abs(rec["ki"])
     row[L.G_PI_UMIN], row[L.G_PI_UMAX] = rec["umin"], rec["umax"]
+    row[L.G_PI_WS], row[L.G_PI_WTI], row[L.G_PI_WSLIP] = rec["ws"], rec["wti"], rec["wslip"]
 
 
 def init_state(row: np.ndarray, pe0_sys: float, name: str) -> float:
@@ -105,3 +136,13 @@ def output(xi, g, gp, pe_sys):
     u_raw = gp[g, L.G_PI_KP] * e + xi
     fd = min(max(u_raw, gp[g, L.G_PI_UMIN]), gp[g, L.G_PI_UMAX])
     return fd, gp[g, L.G_PI_KI] * e + gp[g, L.G_PI_KW] * (fd - u_raw)
+
+
+@jit(inline="always")
+def islanded_output(xi, g, gp, omega):
+    """Fuel demand and the integrator derivative in speed mode (breaker open): ``(Fd, xi')``."""
+    u = 1.0 + gp[g, L.G_PI_WSLIP] - omega
+    ws = gp[g, L.G_PI_WS]
+    u_raw = ws * u + xi
+    fd = min(max(u_raw, 0.0), gp[g, L.G_PI_UMAX])
+    return fd, ws / gp[g, L.G_PI_WTI] * u + gp[g, L.G_PI_KW] * (fd - u_raw)
