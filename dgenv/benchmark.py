@@ -59,7 +59,10 @@ Metrics per episode (``per_episode.csv``) and per policy (``benchmark.csv``):
   instead, not load shed.
 - ``decision_ms``: wall time of the policy's call per control interval (all agents together), ms.
 - ``v_min_pu``: the lowest terminal voltage any connected DG saw in its observation, pu.
-- ``reward``: the environment's reward summed over the agents and the episode.
+- ``reward``: the environment's reward summed over the agents and the episode (its default
+  weights, ``dgenv.envs.reward``); per policy ``return`` is its mean with a bootstrap interval:
+  the one number that weighs J_LCA, disconnections (lost generation) and failures together as
+  the environment does.
 """
 
 from __future__ import annotations
@@ -83,7 +86,7 @@ EPISODE_FIELDS = ("policy", "scenario", "index", "verdict", "stable", "j_lca", "
                   "steps", "t_end", "decision_ms", "v_min_pu", "reward")
 SUMMARY_FIELDS = ("policy", "episodes", "j_lca_mean", "j_lca_lo", "j_lca_hi", "stable_share", "stable_lo",
                   "stable_hi", "online_share", "les_total", "les_per_episode", "ens_kwh_mean", "ens_kwh_total",
-                  "decision_ms_mean")
+                  "decision_ms_mean", "return_mean", "return_lo", "return_hi")
 BOOTSTRAP_RESAMPLES = 2000
 
 
@@ -407,12 +410,15 @@ def summarise(rows: list, seed: int = 0) -> dict:
     slo, shi = wilson_ci(k, n)
     les = sum(r["les"] for r in rows)
     steps = sum(r["steps"] for r in rows)
+    ret = [r["reward"] for r in rows]
+    rlo, rhi = bootstrap_ci(ret, seed)
     return {"policy": rows[0]["policy"], "episodes": n, "j_lca_mean": float(np.mean(j)), "j_lca_lo": lo,
             "j_lca_hi": hi, "stable_share": k / n, "stable_lo": slo, "stable_hi": shi,
             "online_share": sum(r["online"] for r in rows) / sum(r["n_dgs"] for r in rows), "les_total": les,
             "les_per_episode": les / n, "ens_kwh_mean": float(np.mean([r["ens_kwh"] for r in rows])),
             "ens_kwh_total": float(sum(r["ens_kwh"] for r in rows)),
-            "decision_ms_mean": sum(r["decision_ms"] * r["steps"] for r in rows) / max(steps, 1)}
+            "decision_ms_mean": sum(r["decision_ms"] * r["steps"] for r in rows) / max(steps, 1),
+            "return_mean": float(np.mean(ret)), "return_lo": rlo, "return_hi": rhi}
 
 
 # ---------------------------------------------------------------- outputs
@@ -429,10 +435,12 @@ def _write_csv(path: Path, fields, rows) -> None:
 def markdown_table(summary: list) -> str:
     """The per-policy metrics as a markdown table."""
     head = ("| policy | episodes | J_LCA mean (pu²·s) [95 % CI] | stable share [95 % CI] | DGs online | "
-            "LES (total) | ENS mean (kWh) | decision (ms/step) |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n")
+            "LES (total) | ENS mean (kWh) | return [95 % CI] | decision (ms/step) |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n")
     lines = [f"| {s['policy']} | {s['episodes']} | {s['j_lca_mean']:.3e} [{s['j_lca_lo']:.3e}, {s['j_lca_hi']:.3e}] | "
              f"{s['stable_share']:.3f} [{s['stable_lo']:.3f}, {s['stable_hi']:.3f}] | {s['online_share']:.3f} | "
-             f"{s['les_total']} | {s['ens_kwh_mean']:.3f} | {s['decision_ms_mean']:.3f} |" for s in summary]
+             f"{s['les_total']} | {s['ens_kwh_mean']:.3f} | {s['return_mean']:.2f} [{s['return_lo']:.2f}, "
+             f"{s['return_hi']:.2f}] | {s['decision_ms_mean']:.3f} |" for s in summary]
     return head + "\n".join(lines) + "\n"
 
 

@@ -326,3 +326,13 @@ def test_tripping_the_ships_last_generator_is_a_blackout():
     _, rew, term, _, infos = feeder.step({ag: 6 for ag in feeder.possible_agents})
     assert all(term.values()) and infos["MT1"]["verdict"] == "all DGs disconnected"
     assert rew["MT1"] > -10.0
+
+
+def test_the_ships_speed_weight_is_its_own_and_an_explicit_one_wins():
+    from dgenv.envs import aens_v0, ieee37_3mt_v0
+
+    assert aens_v0.parallel_env().core.cfg.weights.w_speed == 200.0
+    assert ieee37_3mt_v0.parallel_env().core.cfg.weights.w_speed == 1e4
+    assert aens_v0.parallel_env(w_speed=5e3).core.cfg.weights.w_speed == 5e3
+    with pytest.raises(ValueError, match="w_speed"):
+        aens_v0.parallel_env(w_speed=-1.0)

@@ -27,7 +27,7 @@ from ..sim import layout as L
 from ..sim.engine import STEP_CANDIDATES, ST_OK, ST_PARKED, Simulator, choose_step
 from . import _fast
 from .observation import ObservationSpec
-from .reward import RewardWeights, envelope
+from .reward import RewardWeights, default_weights, envelope
 from .settings import CONTINUOUS_BOUNDS, SOFC_GAINS, agent_controllers, default_settings, load_settings
 
 ACTION_MODES = ("discrete", "continuous")
@@ -164,7 +164,7 @@ class EnvConfig:
             self.dt = _number("dt", self.dt, 0.0, 0.05, strict_low=True)
             _multiple("obs_sample_period", self.obs_sample_period, self.dt, "dt")
         if self.weights is None:
-            self.weights = RewardWeights()
+            self.weights = default_weights(self.case)
         bounds = dict(CONTINUOUS_BOUNDS)
         for model, rows in (self.continuous_bounds or {}).items():
             if model not in bounds:

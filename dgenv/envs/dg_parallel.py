@@ -24,7 +24,7 @@ from pettingzoo import ParallelEnv
 
 from .core import EnvConfig, EpisodeCore, resolve_scenarios
 from .observation import OBS_CLIP
-from .reward import RewardWeights
+from .reward import RewardWeights, default_weights
 
 _WEIGHTS = tuple(RewardWeights.__dataclass_fields__)
 _OPTIONS = ("scenarios", "action_mode", "settings", "initial_setting", "continuous_bounds", "control_interval",
@@ -42,7 +42,7 @@ def make_config(case: str, render_mode=None, **options) -> EnvConfig:
         raise TypeError(f"unknown environment option(s) {unknown}; options: {', '.join(_OPTIONS)}")
     if render_mode is not None and render_mode not in RENDER_MODES:
         raise ValueError(f"render_mode: must be None or one of {RENDER_MODES}, got {render_mode!r}")
-    weights = RewardWeights(**{k: options.pop(k) for k in _WEIGHTS if k in options})
+    weights = default_weights(case, **{k: options.pop(k) for k in _WEIGHTS if k in options})
     scenarios = resolve_scenarios(options.pop("scenarios", None), case)
     return EnvConfig(case=case, scenarios=scenarios, weights=weights, record_buses=render_mode is not None, **options)
 

@@ -21,7 +21,7 @@ Reward of agent ``i`` for one control interval ``[t, t + T]`` (horizon ``H``)::
 ``J_LCA,i = integral (omega_i - 1)^2 dt`` is dissertation eq. 4.7 (pu^2 s), integrated by the
 engine at every step (``Simulator.j_speed``, trapezoidal). The default ``w_speed = 1e4`` reads
 it in percent^2 s, so that a cleared feeder fault gives terms of order 0.1-1 and the penalties
-below are comparable. Defaults: ``w_speed 1e4``, ``w_disconnect 1``, ``w_offline 1`` per second,
+below are comparable (the ship: ``w_speed 200``, :data:`CASE_W_SPEED`). Defaults: ``w_speed 1e4``, ``w_disconnect 1``, ``w_offline 1`` per second,
 ``w_voltage 10`` per second, ``w_instability 10``.
 
 **Disconnection against failure** (session 3): a disconnected DG's rotor is no longer part of
@@ -80,6 +80,21 @@ class RewardWeights:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"{name}: must be a finite number >= 0, got {v!r}")
+
+
+CASE_W_SPEED = {"aens": 200.0}
+"""Per-case default ``w_speed`` where 1e4 misreads the case: the ship's generators (H = 0.1 s,
+no infinite bus) swing about 60 times more than the feeder's microturbines (fixed PSS on the
+``test`` sets: mean J_LCA per DG 5.6e-3 pu^2 s on ``aens`` against 9.5e-5 on ``ieee37_3mt``), so
+1e4 made the speed term of a ship episode about 55 per agent and dwarfed a failure's 10; 200
+puts it at about 1 per agent, as on the feeder."""
+
+
+def default_weights(case: str, **given) -> RewardWeights:
+    """The reward weights of ``case`` (:data:`CASE_W_SPEED`) with the ``given`` ones on top."""
+    if "w_speed" not in given and case in CASE_W_SPEED:
+        given["w_speed"] = CASE_W_SPEED[case]
+    return RewardWeights(**given)
 
 
 def envelope() -> tuple:
