@@ -318,6 +318,8 @@ class EpisodeCore:
         if cfg.initial_setting >= self.K:
             raise ValueError(f"initial_setting: must be < the number of settings ({self.K}), got {cfg.initial_setting}")
         self.rows = [self.table.rows[a] for a in self.agents]
+        # every agent a stabiliser: one (A, K, N_PSS) table, so a step writes all agents at once
+        self._pss_table = np.stack(self.rows) if all(m == "IEEEST" for m in self.model) else None
         self.discrete = cfg.action_mode == "discrete"
         self.n_actions = self.K + 2 + (1 if cfg.allow_reconnect else 0)
         self.P = np.array([len(cfg.bounds[m]) for m in self.model])
@@ -468,6 +470,12 @@ class EpisodeCore:
     def _write_settings(self, e, bs, k):
         """Write setting ``k[i, a]`` (>= 0) of agent ``a`` into scenario ``bs[i]`` of ``e``."""
         sim = e.sim
+        if self._pss_table is not None:
+            g = self.machine_slots
+            cur = sim.pss[bs[:, None], g[None, :]]
+            new = self._pss_table[np.arange(self.A)[None, :], np.maximum(k, 0)]
+            sim.pss[bs[:, None], g[None, :]] = np.where((k >= 0)[:, :, None], new, cur)
+            return
         for a in range(self.A):
             sel = k[:, a] >= 0
             if not sel.any():

@@ -191,8 +191,10 @@ class Simulator:
         if scenarios is None:
             return np.arange(self.batch)
         idx = np.atleast_1d(np.asarray(scenarios, dtype=np.int64))
-        if idx.size and (idx.min() < 0 or idx.max() >= self.batch):
-            raise IndexError(f"scenario index out of range [0, {self.batch})")
+        if idx.size:
+            vals = idx.tolist() if idx.size <= 16 else (int(idx.min()), int(idx.max()))   # small: no ufunc calls
+            if min(vals) < 0 or max(vals) >= self.batch:
+                raise IndexError(f"scenario index out of range [0, {self.batch})")
         return idx
 
     def add_events(self, events: Iterable, scenarios=None) -> None:
@@ -210,9 +212,10 @@ class Simulator:
             for action in key[1]:
                 probe = self._transition(probe, action)
             self._validated.add(key)
-        for b in self._scenarios(scenarios):
-            pend = self._pending[b]
-            self._pending[b] = acts.copy() if not pend else sorted(pend + acts, key=_time_of)
+        pending = self._pending
+        for b in self._scenarios(scenarios).tolist():
+            pend = pending[b]
+            pending[b] = acts.copy() if not pend else sorted(pend + acts, key=_time_of)
 
     def set_param(self, model: str, idx, field: str, values, scenarios=None) -> None:
         """Set a controller parameter (``IEEEST.KS``, ``LFPI.kp``, ``SEXS.K`` ...) per scenario."""
@@ -382,8 +385,7 @@ class Simulator:
         step0 = self._step
         t1 = (step0 + nsteps) * self.dt
         due = t1 + 1e-9                         # pending lists are sorted by time
-        sched = {b: self._schedule(b, t1) for b in range(self.batch)
-                 if self._pending[b] and self._pending[b][0][0] <= due}
+        sched = {b: self._schedule(b, t1) for b, pend in enumerate(self._pending) if pend and pend[0][0] <= due}
         if sched:
             kmax = max(len(ts) for ts, _ in sched.values())
             sw_t = np.full((self.batch, max(1, kmax)), np.inf)
