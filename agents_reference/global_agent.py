@@ -19,7 +19,7 @@ it when one of them failed to recognise it (:meth:`GlobalControlAgent.retrain`).
 
 from __future__ import annotations
 
-from dgenv.baselines.controller_db import ControllerDB
+from dgenv.baselines.controller_db import ControllerDB, guided_constraints
 from dgenv.baselines.gpso import GPSOProblem, PSSDesign, _controller_of, design
 from dgenv.scenarios import Scenario
 
@@ -35,8 +35,10 @@ class GlobalControlAgent:
     """The GCA of one case: its database (shared with the local agents), GPSO settings."""
 
     def __init__(self, case: str, database: ControllerDB, *, db_path=None, n_particles: int = 20,
-                 max_iter: int = 10, stall_iter: int = 4, seed: int = 0, learn_unknown: bool = True):
+                 max_iter: int = 10, stall_iter: int = 4, seed: int = 0, learn_unknown: bool = True,
+                 speed_band: float = None):
         self.case, self.db, self.db_path = case, database, db_path
+        self.speed_band = speed_band      # guided speed band (pu), controller_db.guided_constraints
         self.swarm = dict(n_particles=n_particles, max_iter=max_iter, stall_iter=stall_iter, seed=seed)
         self.learn_unknown = learn_unknown
         self.history = []
@@ -70,8 +72,9 @@ class GlobalControlAgent:
             hit = self.db.lookup(a, line, code)
             if hit is not None:
                 base.setdefault("IEEEST", {})[_controller_of(case, "IEEEST", a)] = hit[0]
+        t_clear = (scn.t_cleared or 0.0) - (scn.t_disturbance or 0.0)
         problem = GPSOProblem(scn, [PSSDesign(a, form="3") for a in need], base_settings=base,
-                              angle_reference="coi")
+                              angle_reference="coi", constraints=guided_constraints(t_clear, self.speed_band))
         res = design(problem, **self.swarm)
         rec["J"], rec["J_before"] = res.J, res.baseline["J"]
         if res.feasible:

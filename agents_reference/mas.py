@@ -21,7 +21,8 @@ from dgenv.envs.observation import W_SCALE
 from .global_agent import GlobalControlAgent
 from .local_agent import LCAConfig, LocalControlAgent
 
-SHIPPED_DB = {"ieee37_3mt": "controller_db_ieee37_3mt.json"}
+SHIPPED_DB = {"ieee37_3mt": "controller_db_ieee37_3mt.json", "ieee37_2mt": "controller_db_ieee37_2mt.json",
+              "aens": "controller_db_aens.json"}
 
 
 class DatabaseView:

@@ -94,3 +94,67 @@ def test_section_4_4_2_smoke(tmp_path):
     assert missing["j_sum"] > found["j_sum"] and missing["learned"].startswith("designed")
     assert missing["j_sum_after"] < missing["j_sum"]
     assert out["checks"]["every scenario ran to a verdict"] and (tmp_path / "report.md").exists()
+
+
+def _check_mas_study(tmp_path, out, agents, n):
+    """What every MAS reproduction writes: a row per scenario, the findings, per-agent CSV rows."""
+    import csv
+
+    res = out["results"]
+    assert len(res) == n and all(out["checks"].values()), out["checks"]
+    for r in res:
+        for ep in (r, r.get("after")):
+            if ep is None:
+                continue
+            assert ep["les"] == sum(x["les"] for x in ep["agents"].values())
+            assert ep["j_sum"] > 0 and all(0 < x["j_lca"] < 1 for x in ep["agents"].values())
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert len(summary["results"]) == n and summary["findings"] == out["findings"]
+    assert all(c["holds"] in (True, False, None) and c["measured"] for c in out["findings"])
+    assert all(c["explanation"] for c in out["findings"] if c["holds"] is False)
+    with open(tmp_path / "agents.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(agents) * (n + sum("after" in r for r in res))
+    assert {r["agent"] for r in rows} == set(agents)
+    report = (tmp_path / "report.md").read_text()
+    assert report.count("| ") > n and "The dissertation's findings, checked" in report
+    for c in out["findings"]:
+        assert c["claim"] in report
+    return res, report
+
+
+def test_chapter_5_smoke(tmp_path):
+    """The ship's fault near bus 1 cleared in 20 ms (inside its critical clearing time), with and
+    without stored controllers: both ride through, the generator at the faulted switchboard names
+    the line, the global agent designs the missing settings, and J falls after learning."""
+    from dgenv.reproduce import chapter_5
+
+    out = chapter_5.run(str(tmp_path), limit=2, swarm=dict(n_particles=6, max_iter=2, stall_iter=2))
+    (found, missing), report = _check_mas_study(tmp_path, out, ["G_P", "G_S"], 2)
+    assert found["label"] == "1-2/20ms/keep/found" and missing["database"] == "missing"
+    assert found["verdict"] == missing["verdict"] == "stable" and found["les"] == missing["les"] == 0
+    assert found["agents"]["G_P"]["named"] == "1-2" and found["agents"]["G_P"]["applied"]
+    assert not missing["agents"]["G_P"]["applied"] and missing["agents"]["G_P"]["unknown"]
+    assert missing["learned"].startswith("designed") and missing["after"]["j_sum"] < missing["j_sum"]
+    assert found["with_1547_frequency_trip"]["verdict"] == "frequency out of range"
+    assert "Chapter 5" in report and (tmp_path / "speeds_20ms.png").stat().st_size > 0
+
+
+def test_section_4_4_1_smoke(tmp_path):
+    """The 2-MT feeder's fault near bus 30 cleared in 50 ms, line kept, with and without stored
+    controllers: both MTs ride through without LES and name the line; without a stored
+    controller they report it unknown, the global agent designs, and J falls after learning."""
+    from dgenv.reproduce import section_4_4_1
+
+    out = section_4_4_1.run(str(tmp_path), limit=2)
+    (found, missing), report = _check_mas_study(tmp_path, out, ["MT1", "MT2"], 2)
+    assert found["label"] == "30-31/50ms/keep/found" and missing["database"] == "missing"
+    assert found["verdict"] == missing["verdict"] == missing["after"]["verdict"] == "stable"
+    assert found["les"] == missing["les"] == 0
+    for a in ("MT1", "MT2"):
+        assert found["agents"][a]["named"] == "30-31" and found["agents"][a]["applied"]
+        assert missing["agents"][a]["unknown"] and not missing["agents"][a]["applied"]
+    assert missing["learned"].startswith("designed") and missing["after"]["j_sum"] < missing["j_sum"]
+    findings = {c["claim"]: c for c in out["findings"]}
+    assert findings["... and updates the local agents' neural networks"]["holds"] is None
+    assert "Section 4.4.1" in report

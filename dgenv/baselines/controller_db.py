@@ -124,11 +124,29 @@ class ControllerDB:
         return cls.from_dict(d, str(path))
 
 
+def guided_constraints(t_clear: float, speed_band: float = None):
+    """The GPSO's guided constraints for a design disturbance cleared after ``t_clear`` s:
+    ``None`` (the GPSO default: :func:`dgenv.baselines.gpso.default_speed_envelope`, +-0.05 pu
+    for the first second) unless ``speed_band`` (pu) widens the first second's speed band,
+    still narrowing to +-0.01 pu at 3 s. The ship (``aens``, H = 0.1 s) needs about 0.1 pu: a
+    20 ms fault at its switchboard, inside its critical clearing time, already swings the
+    generators 0.079 pu before any controller can act."""
+    if speed_band is None:
+        return None
+    from .gpso import Envelope, GuidedConstraints
+
+    b = float(speed_band)
+    if not 0.01 < b < 1.0:
+        raise ValueError(f"speed_band: must be in (0.01, 1) pu, got {speed_band!r}")
+    return GuidedConstraints.default(t_clear, speed=Envelope((0.0, 1.0, 3.0), (-b, -b, -0.01), (b, b, 0.01)))
+
+
 def design_class(case: str, line, code: int, gens, *, t_on: float = 0.1, t_clear: float = 0.15,
                  mode: str = "keep", form: str = "3", n_particles: int = 30, max_iter: int = 20,
-                 stall_iter: int = 6, seed: int = 0, t_end: float = 5.0):
+                 stall_iter: int = 6, seed: int = 0, t_end: float = 5.0, speed_band: float = None):
     """GPSO design of the PSSs of ``gens`` for one fault class; returns
-    ``(gen_settings, J, provenance)`` (``gen_settings`` empty when no particle was feasible)."""
+    ``(gen_settings, J, provenance)`` (``gen_settings`` empty when no particle was feasible).
+    ``speed_band``: see :func:`guided_constraints` (None: the GPSO's default constraints)."""
     from ..scenarios import Disturbance, Scenario
     from .gpso import GPSOProblem, PSSDesign, _controller_of, design
 
@@ -140,7 +158,8 @@ def design_class(case: str, line, code: int, gens, *, t_on: float = 0.1, t_clear
     else:
         d = Disturbance("load_loss", t_on, None, a=b)
     scn = Scenario(f"db/{a}-{b}/{code}", case, (d,))
-    problem = GPSOProblem(scn, [PSSDesign(g, form=form) for g in gens], t_end=t_end)
+    problem = GPSOProblem(scn, [PSSDesign(g, form=form) for g in gens], t_end=t_end,
+                          constraints=guided_constraints(t_clear, speed_band))
     res = design(problem, n_particles=n_particles, max_iter=max_iter, stall_iter=stall_iter, seed=seed)
     settings = {}
     if res.feasible:
@@ -148,6 +167,7 @@ def design_class(case: str, line, code: int, gens, *, t_on: float = 0.1, t_clear
             settings[g] = res.settings["IEEEST"][_controller_of(problem.case, "IEEEST", g)]
     prov = {"method": "gpso", "scenario": scn.to_dict(), "form": form, "n_particles": n_particles,
             "max_iter": max_iter, "stall_iter": stall_iter, "seed": seed, "index": res.index,
+            **({} if speed_band is None else {"speed_band": float(speed_band)}),
             "generations": res.pso["iterations"], "J_case_settings": res.baseline["J"],
             "wall_s": round(res.wall_s, 3), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     return settings, res.J, prov
@@ -210,7 +230,8 @@ def cmd_database(args) -> int:
     db = build_database(args.case, args.path, lines=_parse_lines(args.lines), codes=codes,
                         gens=args.gens.split(",") if args.gens else None, resume=not args.fresh,
                         t_clear=args.t_clear, mode=args.mode, form=args.form, n_particles=args.particles,
-                        max_iter=args.iters, stall_iter=args.stall, seed=args.seed)
+                        max_iter=args.iters, stall_iter=args.stall, seed=args.seed,
+                        **({} if args.speed_band is None else {"speed_band": args.speed_band}))
     print(f"{args.case}: {len(db)} classes in {args.path}")
     return 0
 
@@ -231,5 +252,7 @@ def add_cli(sub) -> None:
     p.add_argument("--iters", type=int, default=20)
     p.add_argument("--stall", type=int, default=6)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--speed-band", type=float, help="half-width (pu) of the guided speed band in the first second "
+                   "(default: the GPSO's 0.05; the ship needs about 0.1)")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming an existing file")
     p.set_defaults(func=cmd_database)

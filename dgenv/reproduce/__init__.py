@@ -5,7 +5,8 @@ returns a summary dict; the report sets our numbers next to the dissertation's a
 and why they differ.
 """
 
-from . import aens_open_loop, mas_sections, section_3_4_5, section_3_pso, section_4_2, section_4_3, table_4_9
+from . import (aens_open_loop, chapter_5, mas_sections, section_3_4_5, section_3_pso, section_4_2, section_4_3,
+               section_4_4_1, table_4_9)
 
 STUDIES = {
     "section-3-pso": section_3_pso.run,
@@ -15,4 +16,6 @@ STUDIES = {
     "aens-open-loop": aens_open_loop.run,
     "table-4.9": table_4_9.run,
     "section-4.4.2": mas_sections.run,
+    "section-4.4.1": section_4_4_1.run,
+    "chapter-5": chapter_5.run,
 }

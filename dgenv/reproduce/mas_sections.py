@@ -14,6 +14,8 @@ from __future__ import annotations
 import copy
 import os
 
+import numpy as np
+
 from ..scenarios import get_set
 from .common import md_table, write_json, write_text
 
@@ -114,3 +116,283 @@ dissertation; the global agent's GPSO then finds no setting that keeps the islan
 the guided constraints, and after restoring the stored entry the episode is stable again.
 """
     return checks, text
+
+
+# ---------------------------------------------------------------------------------------------
+# Shared runner of the MAS reproductions of sections 4.4.1 (ieee37_2mt) and chapter 5 (aens):
+# ``dgenv.reproduce.section_4_4_1`` and ``dgenv.reproduce.chapter_5``. Section 4.4.2 above keeps
+# its own loop (and its output); these add per-agent records, a CSV, figures and the
+# dissertation's claims checked one by one.
+# ---------------------------------------------------------------------------------------------
+
+def _tail_dev(res, k) -> float:
+    """Largest |speed deviation| (pu, as observed) of agent ``k`` in the episode's last second."""
+    t = np.asarray(res["t"], dtype=float)
+    dw = np.asarray(res["speed_dev"], dtype=float)[:, k]
+    m = (t > t[-1] - 1.0) & np.isfinite(dw)
+    return float(np.abs(dw[m]).max()) if m.any() else None
+
+
+def _agent_record(res, agent, scenario) -> dict:
+    rep = res["reports"][agent]
+    fc = scenario.fault_class
+    named = None if rep["line"] is None else f"{rep['line'][0]}-{rep['line'][1]}"
+    return {"j_lca": float(res["j_lca"][agent]), "les": bool(res["les"][agent]), "named": named,
+            "confidence": None if rep["confidence"] is None else float(rep["confidence"]), "code": rep["code"],
+            "named_right": named is not None and fc is not None and named == f"{fc[0]}-{fc[1]}",
+            "recorded": rep["t_on"] is not None, "applied": rep["found"] is not None, "unknown": bool(rep["unknown"]),
+            "state": rep["state"], "verdict": res["verdict"][agent],
+            "tail_dev": _tail_dev(res, list(res["reports"]).index(agent))}
+
+
+def _episode_record(res, scenario, agents) -> dict:
+    return {"agents": {a: _agent_record(res, a, scenario) for a in agents},
+            "j_sum": float(sum(res["j_lca"][a] for a in agents)), "les": int(sum(bool(res["les"][a]) for a in agents)),
+            "verdict": res["episode_verdict"], "t_end": float(res["t"][-1])}
+
+
+def run_mas_set(set_name: str, case: str, *, arch: str = "modern", swarm: dict = None, limit: int = None,
+                gca_options: dict = None, env_options: dict = None, traces=lambda s: False, data_dir=None) -> list:
+    """Every scenario of the frozen set ``set_name`` of ``case`` (the first ``limit``) under the
+    reference MAS with the shipped classifiers (``arch``) and controller database: for a
+    "missing" scenario the local agents find no stored controller, the global agent (GPSO,
+    :data:`SWARM` updated by ``swarm``, ``gca_options`` for :class:`GlobalControlAgent`) designs
+    after the episode into a copy of the database, and the disturbance is run again with every
+    entry readable (the scenario's "found" twin). One record per scenario; ``traces(s)``: keep
+    the speed deviations of that scenario's runs (``"traces"``) for the figures; ``env_options``:
+    passed to :func:`agents_reference.mas_env` (e.g. ``f_limits_hz``); ``data_dir``: read the
+    classifiers and the database (the shipped file names) from there instead of ``dgenv/data``."""
+    import time
+
+    from agents_reference import GlobalControlAgent, MASPolicy, mas_env, run_episode, shipped_database
+    from ..baselines.classifier import load_shipped
+
+    full = get_set(set_name, case)
+    chosen = full[:limit]
+    by_id = {s.id: s for s in full}
+    twin = {s.id: by_id[s.id.replace("/missing", "/found")] for s in chosen if s.missing_controllers}
+    listed = {}
+    for s in list(chosen) + list(twin.values()):
+        listed.setdefault(s.id, s)
+    env = mas_env(case, scenarios=tuple(listed.values()), **(env_options or {}))
+    agents = list(env.possible_agents)
+    if data_dir is None:
+        clf = {a: load_shipped(case, a, arch) for a in agents}
+        base_db = shipped_database(case)
+    else:
+        from agents_reference.mas import SHIPPED_DB
+        from ..baselines.classifier import load_classifier, shipped_path
+        from ..baselines.controller_db import ControllerDB
+
+        clf = {a: load_classifier(os.path.join(data_dir, os.path.basename(shipped_path(case, a, arch))))
+               for a in agents}
+        base_db = ControllerDB.load(os.path.join(data_dir, SHIPPED_DB[case]))
+    out = []
+    for s in chosen:
+        t0 = time.perf_counter()
+        db = copy.deepcopy(base_db)
+        gca = GlobalControlAgent(case, db, learn_unknown=True, **dict(SWARM, **(swarm or {})), **(gca_options or {}))
+        policy = MASPolicy(env, db, clf, gca=gca if s.missing_controllers else None)
+        first = run_episode(env, policy, s.id)
+        meta, fc = dict(s.meta), s.fault_class
+        rec = {"scenario": s.id, "label": s.id.split(f"{set_name}/")[1], "line": f"{fc[0]}-{fc[1]}",
+               "duration_ms": int(round(1000 * (s.t_cleared - s.t_disturbance))), "mode": meta.get("mode"),
+               "database": meta.get("database"), "paper": bool(meta.get("paper")), "cct_s": meta.get("cct_s"),
+               "band": s.tags[0] if s.tags else None, "missing": list(s.missing_controllers)}
+        rec.update(_episode_record(first, s, agents))
+        if traces(s):
+            rec["traces"] = {"first": {"t": first["t"], "speed_dev": first["speed_dev"]}}
+        if s.missing_controllers:
+            learned = first["learned"] or {}
+            rec["learned"] = learned.get("action")
+            rec["designed"] = learned.get("designed", [])
+            rec["ges"] = bool(learned.get("ges"))
+            rec["gca_J"], rec["gca_J_before"] = learned.get("J"), learned.get("J_before")
+            policy.gca = None
+            again = run_episode(env, policy, twin[s.id].id)
+            rec["after"] = _episode_record(again, s, agents)
+            if traces(s):
+                rec["traces"]["after"] = {"t": again["t"], "speed_dev": again["speed_dev"]}
+        rec["wall_s"] = round(time.perf_counter() - t0, 2)
+        out.append(rec)
+    return out
+
+
+def _fmt_j(x) -> str:
+    return f"{x:.3g}"
+
+
+def _verdict(ep) -> str:
+    return ep["verdict"] if ep["verdict"] == "stable" else f"{ep['verdict']} at {ep['t_end']:.2f} s"
+
+
+def result_rows(results, agents) -> list:
+    """Markdown rows: one per scenario (``*``: the dissertation's printed clearing time)."""
+    rows = []
+    for r in results:
+        ag = r["agents"]
+        named = " / ".join("-" if ag[a]["named"] is None else f"{ag[a]['named']} ({ag[a]['confidence']:.2f})"
+                           for a in agents)
+        verdict = _verdict(r)
+        after = r.get("after")
+        rows.append([r["line"], f"{r['duration_ms']} ms{' *' if r['paper'] else ''}", r["mode"], r["database"],
+                     " / ".join(_fmt_j(ag[a]["j_lca"]) for a in agents),
+                     " / ".join("on" if ag[a]["les"] else "off" for a in agents), named, verdict,
+                     r.get("learned") or "-",
+                     " / ".join(_fmt_j(after["agents"][a]["j_lca"]) for a in agents) if after else "-",
+                     _verdict(after) if after else "-"])
+    return rows
+
+
+RESULT_HEADER = ("line", "clearing", "line cleared", "database", "J_LCA ({agents})", "LES", "line named (confidence)",
+                 "verdict", "global agent", "J_LCA after learning", "verdict after")
+
+
+def result_table(results, agents) -> str:
+    head = [h.format(agents=" / ".join(agents)) for h in RESULT_HEADER]
+    return md_table(head, result_rows(results, agents))
+
+
+def write_agent_csv(path, results, agents) -> None:
+    """One row per scenario, run (``first``; ``after`` learning for the missing ones) and agent."""
+    import csv
+    import io
+
+    cols = ["scenario", "line", "duration_ms", "mode", "database", "paper", "run", "agent", "j_lca", "les",
+            "named_line", "confidence", "code", "named_right", "stored_setting_applied", "agent_state",
+            "agent_verdict", "tail_speed_dev_pu", "episode_verdict", "episode_t_end_s", "global_agent"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in results:
+        for run, ep in (("first", r), ("after", r.get("after"))):
+            if ep is None:
+                continue
+            for a in agents:
+                x = ep["agents"][a]
+                w.writerow([r["scenario"], r["line"], r["duration_ms"], r["mode"], r["database"], int(r["paper"]),
+                            run, a, f"{x['j_lca']:.8g}", int(x["les"]), x["named"] or "",
+                            "" if x["confidence"] is None else f"{x['confidence']:.4f}",
+                            "" if x["code"] is None else x["code"], int(x["named_right"]), int(x["applied"]),
+                            x["state"], x["verdict"], "" if x["tail_dev"] is None else f"{x['tail_dev']:.3g}", ep["verdict"], f"{ep['t_end']:.3f}",
+                            (r.get("learned") or "") if run == "first" else ""])
+    write_text(path, buf.getvalue())
+
+
+def plot_speeds(path, results, agents, title) -> bool:
+    """Speed deviation of every agent in the runs that kept traces: one panel per (line, mode);
+    found (solid), missing (dashed), after learning (dotted). False when nothing to plot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    have = [r for r in results if "traces" in r]
+    if not have:
+        return False
+    panels = list(dict.fromkeys((r["line"], r["duration_ms"], r["mode"]) for r in have))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.6), squeeze=False, sharey=False)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, key in zip(axes[0], panels):
+        for r in (r for r in have if (r["line"], r["duration_ms"], r["mode"]) == key):
+            runs = [("first", "-" if r["database"] == "found" else "--", r["database"])]
+            if "after" in r["traces"]:
+                runs.append(("after", ":", "after learning"))
+            for run, style, label in runs:
+                tr = r["traces"][run]
+                dw = np.asarray(tr["speed_dev"], dtype=float)
+                for k, a in enumerate(agents):
+                    ax.plot(tr["t"], dw[:, k], style, color=colors[k % len(colors)], lw=1.1,
+                            label=f"{a} {label}")
+        ax.set_title(f"line {key[0]}, {key[1]} ms, line {key[2]}", fontsize=9)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("speed deviation (pu, as observed: clipped at 0.1)", fontsize=8)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=6)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def plot_j_vs_clearing(path, results, agents, title) -> bool:
+    """J_LCA (sum over the agents) against the clearing time, per line and clearing mode; open
+    markers where the episode was lost (J then counts only until the loss)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not results:
+        return False
+    modes = list(dict.fromkeys(r["mode"] for r in results))
+    fig, axes = plt.subplots(1, len(modes), figsize=(5.2 * len(modes), 3.8), squeeze=False)
+    for ax, mode in zip(axes[0], modes):
+        for line in dict.fromkeys(r["line"] for r in results):
+            for db, style in (("found", "-o"), ("missing", "--s")):
+                rs = sorted((r for r in results if r["mode"] == mode and r["line"] == line and r["database"] == db),
+                            key=lambda r: r["duration_ms"])
+                if not rs:
+                    continue
+                x = [r["duration_ms"] for r in rs]
+                y = [max(r["j_sum"], 1e-9) for r in rs]
+                (ln,) = ax.plot(x, y, style, label=f"{line} {db}", ms=5)
+                lost = [(xi, yi) for xi, yi, r in zip(x, y, rs) if r["verdict"] != "stable"]
+                if lost:
+                    ax.plot(*zip(*lost), "x", color="k", ms=8)
+        ax.set_yscale("log")
+        ax.set_xlabel("fault duration (ms)")
+        ax.set_ylabel(f"J_LCA, sum over {', '.join(agents)} (pu^2 s)")
+        ax.set_title(f"line {mode} (x: episode lost)", fontsize=9)
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(fontsize=6)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def claim(text: str, source: str, holds, measured: str, explanation: str = "") -> dict:
+    """One of the dissertation's findings: ``holds`` True, False, or None (not tested here)."""
+    return {"claim": text, "source": source, "holds": holds, "measured": measured, "explanation": explanation}
+
+
+def claims_table(claims) -> str:
+    mark = {True: "holds", False: "does not hold", None: "not tested"}
+    return md_table(["#", "the dissertation's finding", "where", "here", "measured", "why not / note"],
+                    [[k + 1, c["claim"], c["source"], mark[c["holds"]], c["measured"], c["explanation"] or "-"]
+                     for k, c in enumerate(claims)])
+
+
+def pipeline_checks(results, claims) -> dict:
+    """What the CLI's exit status reflects: the run itself, and an explanation for every
+    finding that does not hold (the findings themselves are ``claims``)."""
+    checks = {"every scenario ran to a verdict": bool(results) and all(
+        r["verdict"] != "running" and r.get("after", {"verdict": "x"})["verdict"] != "running" for r in results),
+              "J_LCA finite and non-negative everywhere": all(
+        np.isfinite(x["j_lca"]) and x["j_lca"] >= 0 for r in results for ep in (r, r.get("after")) if ep
+        for x in ep["agents"].values()),
+              "every finding that does not hold is explained": all(c["explanation"] for c in claims
+                                                                    if c["holds"] is False)}
+    return checks
+
+
+def share(xs) -> str:
+    xs = list(xs)
+    return f"{sum(bool(x) for x in xs)} of {len(xs)}"
+
+
+def misses(results, agents) -> str:
+    """The classification misses of the episodes, e.g. ``G_S: 1-2 unrecognised x20``."""
+    from collections import Counter
+
+    c = Counter()
+    for r in results:
+        for a in agents:
+            x = r["agents"][a]
+            if x["recorded"] and not x["named_right"]:
+                c[(a, r["line"], x["named"] or "unrecognised")] += 1
+    return "; ".join(f"{a}: {line} {'named ' + got if got != 'unrecognised' else got} x{n}"
+                     for (a, line, got), n in sorted(c.items())) or "none"
