@@ -4,6 +4,7 @@ global control agent (sections 3.5 and 4.4, Appendix E), running in :mod:`dgenv.
 from .global_agent import GlobalControlAgent
 from .local_agent import LCAConfig, LocalControlAgent
 from .mas import DatabaseView, MASPolicy, mas_env, run_episode, shipped_database
+from .retraining import ClassifierTrainer
 
-__all__ = ["GlobalControlAgent", "LCAConfig", "LocalControlAgent", "DatabaseView", "MASPolicy", "mas_env",
+__all__ = ["ClassifierTrainer", "GlobalControlAgent", "LCAConfig", "LocalControlAgent", "DatabaseView", "MASPolicy", "mas_env",
            "run_episode", "shipped_database"]

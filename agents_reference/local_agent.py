@@ -17,6 +17,10 @@ and acts every control interval:
 5. **Protection**: if the violation persists (``|omega - 1| > w_persist`` or ``V < v_persist``)
    for ``t_persist`` seconds after the adaptation, the DG is disconnected and the environment
    raises its local emergency signal (LES).
+6. **Restoration**: once the global agent requests it (:meth:`LocalControlAgent.request_restore`,
+   sent by :class:`~agents_reference.mas.MASPolicy`), a disconnected agent asks every interval
+   to close its breaker; the environment closes it only when its synchro-check passes (built
+   with ``allow_reconnect=True``), and the agent then starts watching again.
 
 What the observation must carry (the MAS policy builds its environment so): continuous
 actions, ``obs_sample_period`` equal to the simulator's step, ``obs_window`` = samples per
@@ -84,7 +88,14 @@ class LocalControlAgent:
         self.t_adapted = None
         self.bad_since = None
         self.unknown = False
+        self.restore_requested = False
         self.log = []
+
+    def request_restore(self, t: float) -> None:
+        """The global agent's restoration request: ask to close the breaker from now on."""
+        if not self.restore_requested:
+            self.restore_requested = True
+            self.log.append((float(t), "restoration requested by the global agent"))
 
     # ---------------- observation parsing ----------------
     def _parse(self, obs, t_end):
@@ -107,7 +118,13 @@ class LocalControlAgent:
         keep = np.append(params, 0.0).astype(np.float32)
         if not connected:
             self.state = DISCONNECTED
+            if self.restore_requested:
+                keep[-1] = -1.0          # close the breaker (the environment's synchro-check decides)
             return keep
+        if self.state == DISCONNECTED:   # back on the grid: watch for the next disturbance
+            self.log.append((float(t[-1]), "reconnected (restoration)"))
+            self.restore_requested = False
+            self.state, self.t_on, self.trace_t, self.trace_v, self.bad_since = NORMAL, None, [], [], None
         bad = (np.abs(v - 1.0) > self.cfg.v_dev) | (np.abs(dw) > self.cfg.w_dev)
         if self.state == NORMAL and bad.any():
             k = int(np.argmax(bad))
@@ -134,6 +151,7 @@ class LocalControlAgent:
         return keep
 
     def _classify_and_adapt(self, t_now: float) -> None:
+        t_now = float(t_now)
         window = self.clf.window(np.array(self.trace_t), np.array(self.trace_v), self.t_on)
         pred = self.clf.predict_fault(window)
         self.prediction = pred

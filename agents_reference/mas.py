@@ -19,7 +19,7 @@ from dgenv.baselines.controller_db import ControllerDB
 from dgenv.envs.observation import W_SCALE
 
 from .global_agent import GlobalControlAgent
-from .local_agent import LCAConfig, LocalControlAgent
+from .local_agent import DISCONNECTED, LCAConfig, LocalControlAgent
 
 SHIPPED_DB = {"ieee37_3mt": "controller_db_ieee37_3mt.json", "ieee37_2mt": "controller_db_ieee37_2mt.json",
               "aens": "controller_db_aens.json"}
@@ -61,32 +61,59 @@ class MASPolicy:
     """Local agents plus the global agent; call :meth:`reset` at every episode start."""
 
     def __init__(self, env, database: ControllerDB, classifiers: dict, *, config: LCAConfig = LCAConfig(),
-                 gca: GlobalControlAgent = None):
+                 gca: GlobalControlAgent = None, trainer=None, restore_delay: float = 1.0):
         self.env, self.db, self.cfg = env, database, config
         self.case = env.unwrapped.cfg.case
         self.classifiers = classifiers
         self.gca = gca
+        self.trainer = trainer            # agents_reference.retraining.ClassifierTrainer, or None
+        if not (isinstance(restore_delay, (int, float)) and restore_delay >= 0):
+            raise ValueError(f"restore_delay: must be a number of seconds >= 0, got {restore_delay!r}")
+        self.restore_delay = float(restore_delay)
         self.lcas = {}
         self.scenario = None
+        self._calm_since = None
 
     def _bounds(self, agent):
         return self.env.unwrapped.cfg.bounds["IEEEST"]
 
     def reset(self, scenario) -> None:
         cfg = self.env.unwrapped.cfg
+        self._calm_since = None
         view = DatabaseView(self.db, scenario.missing_controllers)
         self.scenario = scenario
         self.lcas = {a: LocalControlAgent(a, view, self.classifiers[a], self._bounds(a), cfg.obs_window,
                                           cfg.obs_sample_period, self.cfg) for a in self.env.possible_agents}
 
     def __call__(self, obs: dict, infos: dict) -> dict:
-        return {a: self.lcas[a].act(obs[a], float(infos[a]["t"])) for a in obs}
+        out = {a: self.lcas[a].act(obs[a], float(infos[a]["t"])) for a in obs}
+        self._restoration(obs, infos)
+        return out
+
+    def _restoration(self, obs, infos) -> None:
+        """The global agent's restoration request (section 3.5.3: "it will initiate a request to
+        restore the disconnected DGs"): sent to every disconnected agent once no connected agent
+        has seen a violation for ``restore_delay`` seconds; only where the environment allows
+        reconnection."""
+        if not self.env.unwrapped.cfg.allow_reconnect or not obs:
+            return
+        t = max(float(infos[a]["t"]) for a in obs)
+        off = [a for a in obs if self.lcas[a].state == DISCONNECTED]
+        busy = any(self.lcas[a].state != DISCONNECTED and self.lcas[a].bad_since is not None for a in obs)
+        if not off or busy:
+            self._calm_since = None
+            return
+        self._calm_since = t if self._calm_since is None else self._calm_since
+        if t - self._calm_since >= self.restore_delay - 1e-9:
+            for a in off:
+                self.lcas[a].request_restore(t)
 
     def end_episode(self, infos: dict) -> dict:
         reports = {a: lca.report() for a, lca in self.lcas.items()}
         les = {a: bool(infos.get(a, {}).get("les", False)) for a in self.lcas}
         learned = self.gca.learn(self.scenario, reports, les) if self.gca is not None else None
-        return {"reports": reports, "les": les, "learned": learned}
+        retrained = self.trainer.retrain(self.scenario, reports) if self.trainer is not None else None
+        return {"reports": reports, "les": les, "learned": learned, "retrained": retrained}
 
 
 def run_episode(env, policy: MASPolicy, scenario, seed: int = 0) -> dict:

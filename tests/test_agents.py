@@ -95,3 +95,51 @@ def test_the_global_agent_learns_an_unknown_disturbance(classifiers, tmp_path):
     second = run_episode(env, pol, s.id)
     assert all(second["reports"][a]["found"] == ((8, 9), 0) for a in named)
     assert all(second["j_lca"][a] < first["j_lca"][a] for a in named)
+
+
+def test_the_global_agent_retrains_the_classifiers_that_missed_a_disturbance(tmp_path):
+    """A 4-5 fault through 0.01 pu (twice the trained resistance range): the agents whose
+    network did not name 4-5 are retrained on the grid plus windows of that disturbance."""
+    from agents_reference import ClassifierTrainer
+
+    table = {g: load_shipped(CASE, g, "modern") for g in GENS}
+    s = Scenario(f"{CASE}/test-agents/r01", CASE, (fault(4, 5, 0.1, 0.18, "keep", r=0.01),))
+    env = mas_env(CASE, scenarios=(s,))
+    trainer = ClassifierTrainer(CASE, table, models_dir=tmp_path, epochs=2)
+    pol = MASPolicy(env, shipped_database(CASE), table, trainer=trainer)
+    old = dict(table)
+    r = run_episode(env, pol, s.id)
+    missed = [a for a in GENS if r["reports"][a]["line"] != [4, 5]]
+    assert missed and r["retrained"]["retrained"] == missed          # the fault fools at least one
+    rec = r["retrained"]
+    assert rec["new_windows"] == 24 and not rec["new_class"]
+    for a in GENS:
+        assert (table[a] is not old[a]) == (a in missed)                 # only the ones that missed
+    base_rows = old[missed[0]].training_record["n_train_rows"]
+    assert table[missed[0]].training_record["n_train_rows"] == base_rows + 240    # 24 windows x 10
+    assert (tmp_path / f"classifier_{CASE}_{missed[0]}_modern.pt").is_file()
+    assert all(0.0 <= rec["agents"][a]["accuracy_after"] <= 1.0 for a in missed)
+
+
+def test_the_global_agent_restores_disconnected_microturbines():
+    """Disconnected by a hair-trigger protection, the MTs run on in speed mode; the global agent
+    requests restoration, and the synchro-check closes their breakers about a minute later."""
+    s = scn(6, 7, 150, "restore")
+    env = mas_env(CASE, scenarios=(s,), allow_reconnect=True, reconnect_delay=0.5, horizon=90.0)
+    pol = MASPolicy(env, shipped_database(CASE), {g: load_shipped(CASE, g) for g in GENS},
+                    config=LCAConfig(w_persist=0.002, t_persist=0.2))
+    obs, infos = env.reset(options={"scenario": s.id})
+    pol.reset(s)
+    seen = {a: [] for a in GENS}
+    while env.agents:
+        obs, _, _, _, infos = env.step(pol(obs, infos))
+        for a in infos:
+            seen[a].append((float(infos[a]["t"]), infos[a]["connected"]))
+    tripped = [a for a in GENS if not all(c for _, c in seen[a])]
+    assert tripped and all(infos[a]["verdict"] == "stable" for a in GENS)
+    for a in tripped:
+        back = [t for (t, c), (_, c0) in zip(seen[a][1:], seen[a]) if c and not c0]
+        assert back and back[0] > 20.0                                     # not before the speed came down
+        assert any("restoration requested" in m for _, m in pol.lcas[a].log)
+    with pytest.raises(ValueError, match="restore_delay"):
+        MASPolicy(env, shipped_database(CASE), {}, restore_delay=-1.0)

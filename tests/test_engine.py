@@ -259,3 +259,20 @@ def test_a_tripped_microturbine_holds_its_speed_in_speed_mode(cases):
     assert abs(tr.omega[0, -1, 1] - 1.0) < 1e-4                 # the grid-connected units are unmoved
     with pytest.raises(ValueError, match="wti"):
         sim.set_param("LFPI", "LFPI_MT1", "wti", 0.0)
+
+
+def test_unwinding_a_rotor_keeps_its_phasor(cases):
+    sim = Simulator(cases("ieee37_3mt"), record="all")
+    sim.advance(0.1)
+    sim.set_online("MT1", False)
+    sim.x[0, 0, L.X_DELTA] += 6 * np.pi                      # three turns of slip
+    sim.advance(0.02)
+    before = sim.x[0, 0, L.X_DELTA]
+    sim.unwind_rotor("MT1")
+    after = sim.x[0, 0, L.X_DELTA]
+    assert abs(after - before) > 18.0 and abs(np.exp(1j * after) - np.exp(1j * before)) < 1e-9   # whole turns
+    assert abs(after - np.angle(sim.trajectory().vphasor[0, -1, sim.system.gen_bus[0]])) < np.pi
+    with pytest.raises(KeyError, match="synchronous"):
+        sim.unwind_rotor("nope")
+    with pytest.raises(ValueError, match="record='all'"):
+        Simulator(cases("ieee37_3mt"), record="gens").unwind_rotor("MT1")

@@ -620,6 +620,8 @@ class EpisodeCore:
                     if on.size:
                         if self.is_sofc[a]:
                             e.sim.resynchronise(self.agents[a], scenarios=on)
+                        else:
+                            e.sim.unwind_rotor(self.agents[a], scenarios=on)
                         e.sim.set_online(self.agents[a], True, scenarios=on)
         live = self.alive.copy()
         if switching:

@@ -288,6 +288,27 @@ class Simulator:
         for b in self._scenarios(scenarios):
             self.x[b, g, L.X_DELTA] = np.angle(last.vphasor[b, -1, bus]) + offset
 
+    def unwind_rotor(self, gen, scenarios=None) -> None:
+        """Move a disconnected synchronous machine's rotor angle by whole turns to within half a
+        turn of its terminal bus angle, before it reconnects.
+
+        A unit that ran disconnected at a slip (a synchroniser's 0.18 Hz for a minute is ten
+        turns) carries its rotor angle unwrapped; the EMF phasor, and so the physics, is the same
+        after subtracting whole turns, but angle-separation checks (loss of synchronism) compare
+        raw angles. Call it between ``advance`` calls, then ``set_online(gen, True)``.
+        """
+        sys_ = self.system
+        g = sys_.gen_slot.get(gen)
+        if g is None or sys_.mach[g, L.M_KIND] > L.MACH_GENROU:
+            raise KeyError(f"unwind_rotor: {gen!r} is not a synchronous machine of case {sys_.case.name}")
+        if self.record != "all":
+            raise ValueError("unwind_rotor needs the bus voltage phasors: build the Simulator with record='all'")
+        bus = sys_.gen_bus[g]
+        for b in self._scenarios(scenarios):
+            d = self.x[b, g, L.X_DELTA]
+            ref = np.angle(self._last.vphasor[b, -1, bus])
+            self.x[b, g, L.X_DELTA] = d - 2.0 * np.pi * np.round((d - ref) / (2.0 * np.pi))
+
     def reset(self, scenarios=None) -> None:
         """Return scenarios to the case's initial operating point, at rest.
 
