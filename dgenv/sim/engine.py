@@ -36,7 +36,6 @@ from . import layout as L
 from .jit import jit
 from .kernel import (ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, _run_one, derivatives_at, record_point,
                      run_batch)
-from .events import GenSwitch
 from .system import DynamicSystem
 from .trajectory import Trajectory
 
@@ -190,7 +189,10 @@ class Simulator:
     def _scenarios(self, scenarios) -> np.ndarray:
         if scenarios is None:
             return np.arange(self.batch)
-        idx = np.atleast_1d(np.asarray(scenarios, dtype=np.int64))
+        if isinstance(scenarios, np.ndarray) and scenarios.dtype == np.int64 and scenarios.ndim == 1:
+            idx = scenarios
+        else:
+            idx = np.atleast_1d(np.asarray(scenarios, dtype=np.int64))
         if idx.size:
             vals = idx.tolist() if idx.size <= 16 else (int(idx.min()), int(idx.max()))   # small: no ufunc calls
             if min(vals) < 0 or max(vals) >= self.batch:
@@ -265,8 +267,23 @@ class Simulator:
                 raise ValueError("LFPI: ws and wti (speed mode while disconnected) must be > 0")
 
     def set_online(self, gen, online: bool, scenarios=None) -> None:
-        """Trip or reconnect machine ``gen`` now (between ``advance`` calls)."""
-        self.add_events([GenSwitch(gen, self.t, online=online)], scenarios)
+        """Trip or reconnect machine ``gen`` now (between ``advance`` calls).
+
+        The same as ``add_events([GenSwitch(gen, self.t, online)], scenarios)``, without building
+        the event (the environments call it every interval an agent switches).
+        """
+        t, action = self.t, ("gen", gen, bool(online))
+        key = (self._cond_k[0], (action,))
+        if key not in self._validated:
+            self._transition(key[0], action)
+            self._validated.add(key)
+        pending = self._pending
+        for b in self._scenarios(scenarios).tolist():
+            pend = pending[b]
+            if not pend or pend[-1][0] <= t:
+                pend.append((t, action))
+            else:
+                pending[b] = sorted(pend + [(t, action)], key=_time_of)
 
     def resynchronise(self, gen, scenarios=None) -> None:
         """Align a disconnected SOFC's inverter angle with its bus before it reconnects.
