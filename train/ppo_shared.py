@@ -37,11 +37,32 @@ from train.common import (DEFAULTS, PPO_DEFAULTS, add_common_args, command_line,
 FIXED_ENV_OPTIONS = {"scenarios": "train", "agent_death": False, "action_mode": "discrete"}
 
 
+def _bias_disconnect(model, action: int, bias: float) -> None:
+    """Shift the initial logit of the (irreversible) disconnect ``action``.
+
+    With PPO's near-uniform initial policy every agent disconnects within a few of an episode's
+    250 intervals, so a learner rarely sees an episode ridden through to the end (on ``aens_v0``
+    it settles on tripping); a negative bias lets it explore staying connected first. The
+    logit stays trainable.
+    """
+    import math
+
+    import torch
+
+    if not math.isfinite(bias):
+        raise ValueError(f"--disconnect-bias: must be finite, got {bias}")
+    with torch.no_grad():
+        model.policy.action_net.bias[action] += float(bias)
+
+
 def main(argv=None) -> dict:
     """Train; returns the ``policy.json`` content. ``argv``: the arguments (default ``sys.argv[1:]``)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m train.ppo_shared", description=__doc__.split("\n\n")[0])
     add_common_args(parser)
+    parser.add_argument("--disconnect-bias", dest="disconnect_bias", type=float, default=0.0,
+                        help="added to the initial logit of the disconnect action (e.g. -5: picked about "
+                             "1/1000 of the time at first instead of 1/7); 0 leaves PPO's initialisation")
     args = parser.parse_args(argv)
     config = load_config(args.config, "ppo")
     run = merge(args, config, DEFAULTS)
@@ -70,6 +91,8 @@ def main(argv=None) -> dict:
     vec.venv.reset(seed=run["seed"])
     vec = VecMonitor(vec)
     model = PPO("MlpPolicy", vec, verbose=0, device="cpu", **ppo_kwargs)
+    if args.disconnect_bias:
+        _bias_disconnect(model, env.unwrapped.core.K + 1, args.disconnect_bias)
     n_vec = vec.num_envs
     res = learn(model, vec, run, out, case=case, eval_options=env_options, wrap=lambda m: SharedLearned(m, "training"),
                 name_prefix="ppo_shared", quiet=args.quiet)
@@ -81,6 +104,7 @@ def main(argv=None) -> dict:
             "eval": {"set": "val", "scenarios": res["scenarios"], "every": run["eval_every"], "final": res["final"]},
             "observation_shape": list(model.observation_space.shape), "n_actions": int(model.action_space.n),
             "train_wall_s": round(res["train_s"], 1), "torch_threads": args.torch_threads,
+            "disconnect_bias": args.disconnect_bias,
             "cpu_count": os.cpu_count(), "versions": versions()}
     write_sidecar(out, meta)
     return meta
