@@ -66,3 +66,22 @@ def test_model_loads_and_runs_in_the_benchmark(trained):
     eps = [e for e in res["episodes"] if e["policy"] == name]
     assert [e["scenario"] for e in eps] == res["scenarios"] and all(e["decision_ms"] > 0 for e in eps)
     assert (out / "bench" / "benchmark.csv").is_file()
+
+
+def test_the_disconnect_bias_lowers_the_initial_disconnect_probability():
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import gymnasium as gym
+    from train.ppo_shared import _bias_disconnect
+
+    env = make_vec_env(lambda: gym.wrappers.TimeLimit(gym.make("CartPole-v1"), 10), n_envs=1)
+    model = PPO("MlpPolicy", env, device="cpu", seed=0)
+    obs = torch.zeros((1, 4))
+    p0 = model.policy.get_distribution(obs).distribution.probs[0, 1].item()
+    _bias_disconnect(model, 1, -5.0)
+    p1 = model.policy.get_distribution(obs).distribution.probs[0, 1].item()
+    assert p1 < p0 / 50                                   # e^-5 ~ 1/148 of the odds
+    with pytest.raises(ValueError, match="disconnect-bias"):
+        _bias_disconnect(model, 1, float("nan"))
