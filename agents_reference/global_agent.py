@@ -19,7 +19,7 @@ it when one of them failed to recognise it (:meth:`GlobalControlAgent.retrain`).
 
 from __future__ import annotations
 
-from dgenv.baselines.controller_db import ControllerDB, guided_constraints
+from dgenv.baselines.controller_db import DB_MIN_DAMPING, ControllerDB, guided_constraints, keep_or_replace, own_settings
 from dgenv.baselines.gpso import GPSOProblem, PSSDesign, _controller_of, design
 from dgenv.scenarios import Scenario
 
@@ -72,20 +72,39 @@ class GlobalControlAgent:
             hit = self.db.lookup(a, line, code)
             if hit is not None:
                 base.setdefault("IEEEST", {})[_controller_of(case, "IEEEST", a)] = hit[0]
+        # the settings in force: what each designed DG's local agent applied, else the case's own
+        in_force = {}
+        for a in need:
+            found = reports[a].get("found")
+            hit = self.db.lookup(a, tuple(found[0]), int(found[1])) if found else None
+            in_force[a] = hit[0] if hit is not None else own_settings(case, [a])[a]
+            base.setdefault("IEEEST", {})[_controller_of(case, "IEEEST", a)] = in_force[a]
         t_clear = (scn.t_cleared or 0.0) - (scn.t_disturbance or 0.0)
         problem = GPSOProblem(scn, [PSSDesign(a, form="3") for a in need], base_settings=base,
-                              angle_reference="coi", constraints=guided_constraints(t_clear, self.speed_band))
+                              angle_reference="coi", constraints=guided_constraints(t_clear, self.speed_band),
+                              min_damping=DB_MIN_DAMPING)
         res = design(problem, **self.swarm)
         rec["J"], rec["J_before"] = res.J, res.baseline["J"]
-        if res.feasible:
-            gens = {a: res.settings["IEEEST"][_controller_of(case, "IEEEST", a)] for a in need}
+        use, reason = keep_or_replace(res, res.baseline["J"], "the settings in force")
+        rec["stored"], rec["reason"] = use, reason
+        if use is not None:
+            if use == "gpso":
+                gens = {a: res.settings["IEEEST"][_controller_of(case, "IEEEST", a)] for a in need}
+                prov = {"method": "gca-gpso", "damping": res.constraints.get("best_damping")}
+                rec["action"] = f"designed {', '.join(need)} for {line[0]}-{line[1]} code {code}"
+            else:
+                gens = in_force
+                prov = {"method": "incumbent", "incumbent": "the settings in force", "reason": reason,
+                        "damping": res.baseline.get("damping"), "gpso": {"J": res.J, "feasible": res.feasible}}
+                rec["action"] = (f"kept the settings in force of {', '.join(need)} for {line[0]}-{line[1]} "
+                                 f"code {code}: {reason}")
             entry = self.db.entries.get(f"{line[0]}-{line[1]}/{code}")
             merged = dict(entry["gens"]) if entry else {}
             merged.update(gens)
-            self.db.put(line, code, merged, res.J, {"method": "gca-gpso", "scenario": scn.to_dict(),
-                                                    "designed": need, "ges": ges, **self.swarm,
-                                                    "generations": res.pso["iterations"]})
-            rec["action"] = f"designed {', '.join(need)} for {line[0]}-{line[1]} code {code}"
+            self.db.put(line, code, merged, res.J if use == "gpso" else res.baseline["J"],
+                        {**prov, "scenario": scn.to_dict(), "designed": need, "ges": ges, **self.swarm,
+                         "generations": res.pso["iterations"], "J_before": res.baseline["J"],
+                         "min_damping": DB_MIN_DAMPING})
             if self.db_path:
                 self.db.save(self.db_path)
         else:

@@ -80,7 +80,8 @@ from .sim.kernel import _evaluate
 __all__ = [
     "SmallSignalResult", "NotAtEquilibriumError", "linearise", "linearise_batch", "eigen_analysis",
     "active_state_mask", "state_names", "damping_ratio", "frequency_hz", "min_damping_ratio",
-    "PssDampingObjective", "damping_for_pss", "with_ieeest", "add_cli", "cli_main",
+    "PssDampingObjective", "damping_for_pss", "with_ieeest", "add_cli", "cli_main", "stability_margin",
+    "damping_batch",
 ]
 
 STEP = 1e-5              # relative central-difference step, exact network solve
@@ -724,6 +725,37 @@ def min_damping_ratio(a, freq_band=FREQ_BAND, *, zero_tol: float = ZERO_TOL):
         lam = np.linalg.eigvals(arr)
         return np.array([_oscillatory_min(lam[i], lo, hi, zero_tol) for i in range(arr.shape[0])])
     raise ValueError(f"A: expected a SmallSignalResult, an (n, n) matrix or an (N, n, n) stack, got shape {arr.shape}")
+
+
+def stability_margin(eigenvalues, freq_band=(0.0, math.inf), *, zero_tol: float = ZERO_TOL) -> float:
+    """Smallest damping ratio over every non-zero mode: the oscillatory modes with frequency in
+    ``freq_band`` (Hz; default all) by their ``zeta``, and every real mode too, at ``zeta = 1``
+    (stable) or ``-1`` (unstable), so that a real unstable mode is never missed. NaN when no
+    mode counts (only zero modes). The quantity of the GPSO's small-signal damping check
+    (:class:`dgenv.baselines.gpso.GPSOProblem`, ``min_damping``; docs/gpso.md)."""
+    lo, hi = _band(freq_band)
+    lam = np.asarray(eigenvalues, dtype=complex).ravel()
+    nz = np.abs(lam) >= zero_tol
+    real = np.abs(lam.imag) <= 1e-9 * np.abs(lam)
+    f = frequency_hz(lam)
+    keep = nz & (real | ((lam.imag > 0) & (f >= lo) & (f <= hi)))
+    return float(damping_ratio(lam[keep]).min()) if np.any(keep) else float("nan")
+
+
+def damping_batch(sim, scenarios=None, *, freq_band=(0.0, math.inf), zero_tol: float = ZERO_TOL,
+                  step: Optional[float] = None):
+    """``(margin, residual)``, arrays over ``scenarios`` (default all) of a ``Simulator``: the
+    :func:`stability_margin` of each scenario's state matrix at its present state and
+    parameters, and ``max |dx/dt| / scale`` there (1/s; above :data:`EQ_TOL` the point is no
+    equilibrium and the margin means little). All scenarios are linearised in one compiled
+    evaluation (:func:`linearise_batch`); about 1 ms per scenario of a 48-state case."""
+    if not _is_sim(sim):
+        raise ValueError(f"sim: expected a Simulator, got {type(sim).__name__}")
+    pts = _points(sim, scenarios)
+    jacs = _jacobians(pts, _default_step(pts.system, step), False)
+    margin = np.array([stability_margin(np.linalg.eigvals(j.A), freq_band, zero_tol=zero_tol) for j in jacs])
+    resid = np.array([float(j.residual.max()) if j.residual.size else 0.0 for j in jacs])
+    return margin, resid
 
 
 def _pss_of(system, gen) -> str:

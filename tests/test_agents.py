@@ -82,7 +82,7 @@ def test_the_global_agent_learns_an_unknown_disturbance(classifiers, tmp_path):
     global agent has designed it, and the next episode applies the new setting."""
     db = shipped_database(CASE)
     del db.entries["8-9/0"]
-    gca = GlobalControlAgent(CASE, db, db_path=tmp_path / "db.json", n_particles=8, max_iter=3, stall_iter=2)
+    gca = GlobalControlAgent(CASE, db, db_path=tmp_path / "db.json")    # its own swarm: 20 x 10, stall 4
     s = scn(8, 9, 150, "k")
     env = mas_env(CASE, scenarios=(s,))
     pol = MASPolicy(env, db, classifiers, gca=gca)

@@ -9,7 +9,10 @@ import time
 
 import pytest
 
-from dgenv.baselines.controller_db import ControllerDB, build_database
+from types import SimpleNamespace
+
+from dgenv.baselines.controller_db import ControllerDB, build_database, design_class, keep_or_replace, own_settings
+from dgenv.scenarios import Scenario, fault, system_for
 
 PSS = {"KS": 2.0, "T1": 0.2, "T2": 0.05, "T3": 0.2, "T4": 0.05, "T5": 5.0, "T6": 5.0, "u": 1.0}
 
@@ -93,3 +96,70 @@ def test_database_cli_build_and_show(tmp_path, capsys):
     assert main(["database", "show", str(p)]) == 0
     assert "4-5/0" in capsys.readouterr().out
     assert main(["database", "build", str(p), "--case", "ieee37_3mt", "--lines", "4+5"]) == 2
+
+
+def test_keep_or_replace_stores_gpso_only_when_it_beats_the_incumbent():
+    res = lambda J, feasible=True: SimpleNamespace(J=J, feasible=feasible, constraints={"min_damping": 0.05})  # noqa
+    assert keep_or_replace(res(1.0), 2.0, "x")[0] == "gpso"
+    assert keep_or_replace(res(1.0), None, "x")[0] == "gpso"             # the incumbent itself infeasible
+    use, why = keep_or_replace(res(2.0), 2.0, "the case's own PSS settings")   # a tie is no improvement
+    assert use == "incumbent" and "not below" in why and "2" in why
+    use, why = keep_or_replace(res(None, False), 2.0, "x")
+    assert use == "incumbent" and "damping check" in why
+    assert keep_or_replace(res(None, False), None, "x")[0] is None
+
+
+# A swarm of 2 particles, 1 generation: with seed 5 its best (Ks 5.7, gamma 0.63, sigma 5.2) is
+# feasible but 36 % worse than the case's own PSS; with seed 1 no particle passes the checks.
+TINY = dict(n_particles=2, max_iter=1, stall_iter=1)
+
+
+def test_a_class_whose_gpso_result_is_no_better_stores_the_incumbent(tmp_path):
+    own = own_settings(system_for("ieee37_2mt").case, ["MT1"])
+    assert own == {"MT1": {"KS": 1.0, "T1": 0.2, "T2": 0.05, "T3": 0.2, "T4": 0.05, "u": 1.0}}
+    settings, J, prov = design_class("ieee37_2mt", (30, 31), 0, ["MT1"], seed=5, **TINY)
+    assert prov["method"] == "incumbent" and settings == own and J == prov["J_case_settings"]
+    assert prov["gpso"]["feasible"] and prov["gpso"]["J"] > J and "not below" in prov["reason"]
+    assert prov["damping"] == pytest.approx(prov["damping_case_settings"]) and prov["damping"] > 0.05
+    settings, J, prov = design_class("ieee37_2mt", (30, 31), 0, ["MT1"], seed=1, **TINY)
+    assert prov["method"] == "incumbent" and settings == own and not prov["gpso"]["feasible"]
+    assert "small-signal damping" in prov["reason"]
+    path = tmp_path / "db.json"
+    db = build_database("ieee37_2mt", path, lines=[(30, 31)], gens=["MT1"], progress=False, seed=5, **TINY)
+    e = ControllerDB.load(path).entries["30-31/0"]
+    assert e["provenance"]["method"] == "incumbent" and e["gens"] == own and db.meta["design"]["min_damping"] == 0.05
+    assert db.lookup("MT1", (30, 31), 0) == (own["MT1"], 0)
+    with pytest.raises(ValueError, match="min_damping"):          # resuming it without the check
+        build_database("ieee37_2mt", path, lines=[(30, 31)], gens=["MT1"], progress=False, min_damping=None, **TINY)
+    with pytest.raises(ValueError, match="min_damping"):
+        design_class("ieee37_2mt", (30, 31), 0, ["MT1"], min_damping=-0.01, **TINY)
+
+
+def test_the_global_agent_keeps_the_settings_in_force_when_gpso_does_not_beat_them():
+    from agents_reference.global_agent import GlobalControlAgent
+
+    s = Scenario("ieee37_2mt/test-db/k", "ieee37_2mt", (fault(30, 31, 0.1, 0.25, "keep"),))
+    reports = {"MT1": {"unknown": True, "found": None}, "MT2": {"unknown": False, "found": None}}
+    db = ControllerDB("ieee37_2mt")
+    rec = GlobalControlAgent("ieee37_2mt", db, seed=5, **TINY).learn(s, reports, {})
+    assert rec["stored"] == "incumbent" and rec["J"] > rec["J_before"] and "kept the settings in force" in rec["action"]
+    e = db.entries["30-31/0"]
+    assert e["provenance"]["method"] == "incumbent" and e["J"] == rec["J_before"]
+    assert e["gens"] == own_settings(system_for("ieee37_2mt").case, ["MT1"])
+    # the stored setting in force (the first database's oscillating one) fails the check: GPSO's wins
+    osc = {"KS": 17.92010136948538, "T1": 0.18048367850073546, "T2": 0.03847685564773186,
+           "T3": 0.18048367850073546, "T4": 0.03847685564773186, "u": 1.0}
+    db = ControllerDB("ieee37_2mt")
+    db.put((30, 31), 0, {"MT1": osc}, 1e-6, {"method": "test"})
+    reports["MT1"] = {"unknown": False, "found": ((30, 31), 0)}
+    rec = GlobalControlAgent("ieee37_2mt", db, seed=5, **TINY).learn(s, reports, {"MT1": True})
+    assert rec["J_before"] is None and rec["stored"] == "gpso" and rec["J"] is not None
+    assert db.entries["30-31/0"]["gens"]["MT1"]["KS"] != osc["KS"]
+
+
+def test_database_cli_rejects_a_negative_minimum_damping(tmp_path, capsys):
+    from dgenv.cli import main
+
+    assert main(["database", "build", str(tmp_path / "db.json"), "--case", "ieee37_2mt", "--lines", "30-31",
+                 "--gens", "MT1", "--particles", "2", "--iters", "1", "--min-damping", "-0.05"]) == 2
+    assert "min_damping" in capsys.readouterr().err

@@ -94,6 +94,50 @@ def test_design_cli_writes_a_design_and_a_plot(tmp_path):
     assert d["format"] == "dgenv-design" and len(d["pso"]["history"]) == 3 and d["names"][0] == "MT1.KS"
 
 
+# ieee37_2mt's class 30-31 setting of the first database (MT1 Ks 17.9; Ks, gamma, sigma per MT)
+OSCILLATING = [17.92010136948538, 4.690707581542585, 12.0, 8.641193732267563, 2.822889852621641, 11.124731511970031]
+OWN_PSS = [1.0, 4.0, 10.0, 1.0, 4.0, 10.0]          # the case's IEEEST: KS 1, T1 = T3 = 0.2, T2 = T4 = 0.05
+
+
+def test_the_damping_check_rejects_a_sustained_oscillation_and_accepts_the_case_pss():
+    """The GPSO's guided envelopes pass a setting that leaves MT1 oscillating at about 8 Hz
+    (an exciter-PSS mode unstable at the operating point, bounded only by the PSS output
+    limit); the small-signal check rejects it before simulating it, and passes the case's own."""
+    s = Scenario("o", "ieee37_2mt", (fault(30, 31, 0.1, 0.25, "keep"),))
+    designs = [PSSDesign(g, form="3") for g in ("MT1", "MT2")]
+    X = np.array([OSCILLATING, OWN_PSS])
+    plain = GPSOProblem(s, designs).evaluate(X)
+    assert plain.feasible.all() and plain.damping is None            # the envelopes alone do not see it
+    checked = GPSOProblem(s, designs, min_damping=0.05).evaluate(X)
+    assert list(checked.feasible) == [False, True]
+    assert checked.violation == ["small-signal damping", ""] and checked.t_violation[0] == 0.0
+    assert checked.damping[0] < 0.0 < 0.2 < checked.damping[1]        # unstable mode vs 23.6 % (docs/smallsignal.md)
+    assert checked.J[1] == pytest.approx(plain.J[1], rel=1e-12) and checked.J[0] == np.inf
+    assert not GPSOProblem(s, designs, min_damping=0.05).evaluate(X[:1]).feasible[0]   # all rejected: no run
+    # the nonlinear run confirms what the check predicts: MT1's speed still swings 10 s after the fault
+    system = system_for("ieee37_2mt")
+    sim = Simulator(system, batch=2, record="gens")
+    for k, row in enumerate(X):
+        for j, g in enumerate(("MT1", "MT2")):
+            for f, v in from_ks_gamma_sigma(*row[3 * j:3 * j + 3]).items():
+                sim.set_param("IEEEST", f"PSS_{g}", f, v, [k])
+    sim.add_events(s.sim_events(system.net))
+    tr = sim.run(10.0)
+    late = tr.t >= 8.0
+    dw = tr.omega[:, late, tr.gen("MT1")]
+    swing = dw.max(axis=1) - dw.min(axis=1)
+    assert swing[0] > 5e-4 and swing[1] < 1e-5
+
+
+def test_design_with_the_damping_check_returns_a_damped_setting():
+    s = Scenario("o", "ieee37_2mt", (fault(30, 31, 0.1, 0.25, "keep"),))
+    prob = GPSOProblem(s, [PSSDesign(g, form="3") for g in ("MT1", "MT2")], min_damping=0.05)
+    res = design(prob, n_particles=10, max_iter=4, stall_iter=4, seed=1)
+    assert res.feasible and res.constraints["min_damping"] == 0.05 and res.constraints["best_damping"] >= 0.05
+    assert res.baseline["damping"] == pytest.approx(0.236, abs=0.001)
+    json.dumps(res.to_dict(), allow_nan=False)                      # the design file stays valid JSON
+
+
 @pytest.mark.parametrize("build, message", [
     (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MTX")]), "MTX"),
     (lambda: PSSDesign("MT1", form="7"), "form"),
@@ -103,6 +147,10 @@ def test_design_cli_writes_a_design_and_a_plot(tmp_path):
     (lambda: GPSOProblem([], [PSSDesign("MT1")]), "scenarios"),
     (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")]).evaluate(np.zeros((2, 3))), "columns"),
     (lambda: Envelope((0.0, 0.0), (0, 0), (1, 1)), "increasing"),
+    (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")], min_damping=-0.05), "min_damping"),
+    (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")], min_damping=1.5), "min_damping"),
+    (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")], min_damping="5%"), "min_damping"),
+    (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")], damping_band=(5.0, 1.0)), "damping_band"),
 ])
 def test_bad_inputs_name_the_field(build, message):
     with pytest.raises(ValueError, match=message):

@@ -88,7 +88,7 @@ def test_section_4_4_2_smoke(tmp_path):
     controller costs J, the global agent designs it, and J falls after learning."""
     from dgenv.reproduce import mas_sections
 
-    out = mas_sections.run(str(tmp_path), limit=2, swarm=dict(n_particles=6, max_iter=2, stall_iter=2))
+    out = mas_sections.run(str(tmp_path), limit=2)
     found, missing = out["results"]
     assert found["database"] == "found" and missing["database"] == "missing"
     assert missing["j_sum"] > found["j_sum"] and missing["learned"].startswith("designed")
@@ -129,7 +129,7 @@ def test_chapter_5_smoke(tmp_path):
     the line, the global agent designs the missing settings, and J falls after learning."""
     from dgenv.reproduce import chapter_5
 
-    out = chapter_5.run(str(tmp_path), limit=2, swarm=dict(n_particles=6, max_iter=2, stall_iter=2))
+    out = chapter_5.run(str(tmp_path), limit=2)
     (found, missing), report = _check_mas_study(tmp_path, out, ["G_P", "G_S"], 2)
     assert found["label"] == "1-2/20ms/keep/found" and missing["database"] == "missing"
     assert found["verdict"] == missing["verdict"] == "stable" and found["les"] == missing["les"] == 0

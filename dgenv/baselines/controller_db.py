@@ -15,6 +15,17 @@ non-empty one is used; nothing is found when every page of that line is empty.
 Files are JSON with a format tag and a schema version, written atomically (temporary file,
 then rename). :func:`build_database` designs every (line, code) class by GPSO and saves after
 each class, so a build that is killed resumes where it stopped.
+
+Two rules keep a build from storing settings worse than those in force (docs/gpso.md):
+
+- **Small-signal damping check** (``min_damping``, default :data:`DB_MIN_DAMPING` = 5 %): every
+  particle is linearised at the operating point before it is simulated, and one with a mode
+  damped less than that is infeasible (``GPSOProblem(min_damping=...)``). Eq. 4.1 over the 5 s
+  design run and the guided envelopes do not see a sustained small oscillation; this does.
+- **Keep the incumbent**: an entry stores the GPSO's setting only if it passed every check and
+  its J is below the incumbent's (the case's own PSS settings, scored on the same design
+  disturbance under the same constraints); otherwise the incumbent is stored with its J and
+  ``provenance["method"] = "incumbent"``, with the reason and the GPSO's result beside it.
 """
 
 from __future__ import annotations
@@ -28,6 +39,7 @@ from tqdm import tqdm
 from ..atomic import atomic_open
 
 FORMAT = "dgenv-controller-db"
+DB_MIN_DAMPING = 0.05      # minimum damping ratio of every mode of a stored setting (5 %, docs/gpso.md)
 SCHEMA_VERSION = 1
 CODES = (0, 1, 2, 3, 4, 5)
 
@@ -141,12 +153,47 @@ def guided_constraints(t_clear: float, speed_band: float = None):
     return GuidedConstraints.default(t_clear, speed=Envelope((0.0, 1.0, 3.0), (-b, -b, -0.01), (b, b, 0.01)))
 
 
+def own_settings(case, gens, form: str = "3") -> dict:
+    """``{gen: {field: value}}``: the PSS (IEEEST) settings ``case`` (a loaded case) itself
+    gives ``gens``, in the fields a database entry of that PSS ``form`` holds (KS, T1-T4, u;
+    with form "6" also T5, T6). The incumbent of a database build."""
+    from .gpso import _controller_of
+
+    recs = {r["idx"]: r for r in case.records("IEEEST")}
+    names = ("KS", "T1", "T2", "T3", "T4") + (("T5", "T6") if form == "6" else ())
+    out = {}
+    for g in gens:
+        r = recs[_controller_of(case, "IEEEST", g)]
+        out[g] = {**{f: float(r[f]) for f in names}, "u": float(r.get("u", 1.0))}
+    return out
+
+
+def keep_or_replace(res, J_incumbent, incumbent_what: str) -> tuple:
+    """The keep-the-incumbent rule on a :class:`~dgenv.baselines.gpso.DesignResult`: ``(use,
+    reason)``, ``use`` one of ``"gpso"`` (feasible, so it passed the guided constraints and the
+    damping check when on, and J below ``J_incumbent``, or the incumbent infeasible: ``None``),
+    ``"incumbent"`` (feasible itself and not beaten) or ``None`` (neither feasible)."""
+    if res.feasible and (J_incumbent is None or res.J < J_incumbent):
+        return "gpso", ""
+    if J_incumbent is None:
+        return None, f"GPSO found no feasible setting and {incumbent_what} are infeasible too"
+    if res.feasible:
+        return "incumbent", f"GPSO's best J {res.J:.6g} is not below that of {incumbent_what}, {J_incumbent:.6g}"
+    check = " and the small-signal damping check" if res.constraints.get("min_damping") is not None else ""
+    return "incumbent", f"GPSO found no setting that passes the guided constraints{check}"
+
+
 def design_class(case: str, line, code: int, gens, *, t_on: float = 0.1, t_clear: float = 0.15,
                  mode: str = "keep", form: str = "3", n_particles: int = 30, max_iter: int = 20,
-                 stall_iter: int = 6, seed: int = 0, t_end: float = 5.0, speed_band: float = None):
+                 stall_iter: int = 6, seed: int = 0, t_end: float = 5.0, speed_band: float = None,
+                 min_damping: float = DB_MIN_DAMPING):
     """GPSO design of the PSSs of ``gens`` for one fault class; returns
-    ``(gen_settings, J, provenance)`` (``gen_settings`` empty when no particle was feasible).
-    ``speed_band``: see :func:`guided_constraints` (None: the GPSO's default constraints)."""
+    ``(gen_settings, J, provenance)``: the GPSO's setting if it beats the case's own PSS
+    settings (the incumbent) on the design disturbance, else the incumbent (provenance method
+    ``"incumbent"``, with the reason); ``gen_settings`` empty when neither is feasible.
+    ``speed_band``: see :func:`guided_constraints` (None: the GPSO's default constraints);
+    ``min_damping``: the small-signal damping check of every particle (a damping ratio,
+    default 5 %; None switches it off; ``GPSOProblem``)."""
     from ..scenarios import Disturbance, Scenario
     from .gpso import GPSOProblem, PSSDesign, _controller_of, design
 
@@ -159,18 +206,26 @@ def design_class(case: str, line, code: int, gens, *, t_on: float = 0.1, t_clear
         d = Disturbance("load_loss", t_on, None, a=b)
     scn = Scenario(f"db/{a}-{b}/{code}", case, (d,))
     problem = GPSOProblem(scn, [PSSDesign(g, form=form) for g in gens], t_end=t_end,
-                          constraints=guided_constraints(t_clear, speed_band))
+                          constraints=guided_constraints(t_clear, speed_band), min_damping=min_damping)
     res = design(problem, n_particles=n_particles, max_iter=max_iter, stall_iter=stall_iter, seed=seed)
-    settings = {}
-    if res.feasible:
-        for g in gens:
-            settings[g] = res.settings["IEEEST"][_controller_of(problem.case, "IEEEST", g)]
+    use, reason = keep_or_replace(res, res.baseline["J"], "the case's own PSS settings")
     prov = {"method": "gpso", "scenario": scn.to_dict(), "form": form, "n_particles": n_particles,
             "max_iter": max_iter, "stall_iter": stall_iter, "seed": seed, "index": res.index,
             **({} if speed_band is None else {"speed_band": float(speed_band)}),
-            "generations": res.pso["iterations"], "J_case_settings": res.baseline["J"],
+            "min_damping": min_damping, "generations": res.pso["iterations"],
+            "J_case_settings": res.baseline["J"], "damping_case_settings": res.baseline.get("damping"),
             "wall_s": round(res.wall_s, 3), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    return settings, res.J, prov
+    if use == "gpso":
+        settings = {g: res.settings["IEEEST"][_controller_of(problem.case, "IEEEST", g)] for g in gens}
+        return settings, res.J, dict(prov, damping=res.constraints.get("best_damping"))
+    gpso = {"J": res.J, "feasible": res.feasible, "damping": res.constraints.get("best_damping"),
+            "x": res.x if res.feasible else None, "names": res.names,
+            "violation": res.constraints.get("best_violation")}
+    if use is None:
+        return {}, None, dict(prov, reason=reason, gpso=gpso)
+    prov = dict(prov, method="incumbent", incumbent="the case's own PSS settings", reason=reason,
+                damping=res.baseline.get("damping"), gpso=gpso)
+    return own_settings(problem.case, gens, form), res.baseline["J"], prov
 
 
 def build_database(case: str, path, *, lines=None, codes=(0,), gens=None, resume: bool = True,
@@ -190,10 +245,15 @@ def build_database(case: str, path, *, lines=None, codes=(0,), gens=None, resume
                  for k in range(len(net.line_ids)) if net.line_in_service[k]
                  and net.bus_ids[net.line_from[k]] not in [net.bus_ids[i] for i in system.infinite_bus]]
     gens = list(gens or [system.gen_ids[g] for g in system.sync_slots])
+    design_kw = {"min_damping": DB_MIN_DAMPING, **design_kw}
     if resume and os.path.exists(path):
         db = ControllerDB.load(path)
         if db.case != case:
             raise ValueError(f"{path}: a database of case {db.case}, not {case}")
+        was = db.meta.get("design", {}).get("min_damping")
+        if was != design_kw["min_damping"]:
+            raise ValueError(f"{path}: built with min_damping {was!r}, this build asks for "
+                             f"{design_kw['min_damping']!r}: start over (--fresh) or build into another file")
     else:
         db = ControllerDB(case, meta={"gens": gens, "design": {k: v for k, v in design_kw.items()}})
     todo = [(tuple(ln), c) for ln in lines for c in codes if _key(ln, c) not in db.entries]
@@ -224,13 +284,15 @@ def cmd_database(args) -> int:
         for k in sorted(db.entries):
             e = db.entries[k]
             j = "infeasible" if e["J"] is None else f"J {e['J']:.4g}"
-            print(f"  {k:>12}  {j:>14}  DGs: {', '.join(sorted(e['gens'])) or '-'}")
+            how = e["provenance"].get("method", "?")
+            print(f"  {k:>12}  {j:>14}  {how:>9}  DGs: {', '.join(sorted(e['gens'])) or '-'}")
         return 0
     codes = tuple(int(c) for c in args.codes.split(","))
     db = build_database(args.case, args.path, lines=_parse_lines(args.lines), codes=codes,
                         gens=args.gens.split(",") if args.gens else None, resume=not args.fresh,
                         t_clear=args.t_clear, mode=args.mode, form=args.form, n_particles=args.particles,
                         max_iter=args.iters, stall_iter=args.stall, seed=args.seed,
+                        min_damping=None if args.no_damping_check else args.min_damping,
                         **({} if args.speed_band is None else {"speed_band": args.speed_band}))
     print(f"{args.case}: {len(db)} classes in {args.path}")
     return 0
@@ -254,5 +316,9 @@ def add_cli(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--speed-band", type=float, help="half-width (pu) of the guided speed band in the first second "
                    "(default: the GPSO's 0.05; the ship needs about 0.1)")
+    p.add_argument("--min-damping", type=float, default=DB_MIN_DAMPING,
+                   help="small-signal check: smallest damping ratio allowed for any mode of a design at the "
+                   f"operating point (default {DB_MIN_DAMPING})")
+    p.add_argument("--no-damping-check", action="store_true", help="switch the small-signal damping check off")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming an existing file")
     p.set_defaults(func=cmd_database)

@@ -17,6 +17,9 @@ Pieces:
   envelopes (functions of the time since the disturbance), the rotor-angle band and the
   real-power limits;
 - :class:`GPSOProblem`: callable ``f(X) -> (J, feasible)`` for :func:`dgenv.baselines.pso.pso`;
+  with ``min_damping`` it also rejects, before simulating them, the particles whose linearised
+  system at the operating point has a mode damped less than that (a sustained oscillation the
+  index over the short design run and the envelopes do not see; docs/gpso.md);
 - :func:`design`: runs PSO on a problem and returns a :class:`DesignResult` (settings, J, the
   constraint record, convergence history), written as JSON by :meth:`DesignResult.save`.
 """
@@ -240,6 +243,7 @@ class Evaluation:
     violation: list
     t_violation: np.ndarray
     wall_s: float
+    damping: np.ndarray = None      # per particle: small-signal margin (with ``min_damping``), else None
 
 
 class GPSOProblem:
@@ -258,12 +262,20 @@ class GPSOProblem:
     (:func:`dgenv.metrics.performance_index`). ``base_settings``: ``{model: {idx: {field:
     value}}}`` applied to every particle before its own parameters (the other DGs' settings
     when one DG is designed given the others', section 3.5.3).
+
+    ``min_damping``: small-signal damping check (None: off, the default). Each particle's
+    system (its parameters and ``base_settings``) is linearised at the operating point before
+    it is simulated (:func:`dgenv.smallsignal.damping_batch`), and a particle with a mode
+    damped less than ``min_damping`` (a damping ratio, e.g. 0.05), an unstable real mode, or an
+    initial point that is no equilibrium is infeasible ("small-signal damping") and is not
+    simulated. ``damping_band``: the frequencies (Hz) of the oscillatory modes checked
+    (default every one; real modes always count). About 1 ms per particle on the feeders.
     """
 
     def __init__(self, scenarios, designs, *, index: str = "eq4.1", alpha: float = 1.0, beta: float = 1.0,
                  index_gens=None, constraints: GuidedConstraints = None, t_end: float = 5.0, chunk: float = 0.05,
                  dt: float = None, system=None, speed_reference: str = "nominal", angle_reference="auto",
-                 base_settings: dict = None):
+                 base_settings: dict = None, min_damping: float = None, damping_band=(0.0, math.inf)):
         scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
         if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
             raise ValueError("scenarios: need one or more dgenv.scenarios.Scenario objects")
@@ -289,6 +301,19 @@ class GPSOProblem:
         self.index, self.alpha, self.beta = index, float(alpha), float(beta)
         self.speed_reference, self.angle_reference = speed_reference, angle_reference
         self.base_settings = base_settings or {}
+        if min_damping is not None:
+            if isinstance(min_damping, bool) or not isinstance(min_damping, (int, float, np.floating)) \
+                    or not 0.0 <= float(min_damping) < 1.0:
+                raise ValueError(f"min_damping: must be a damping ratio in [0, 1) or None, got {min_damping!r}")
+            min_damping = float(min_damping)
+        self.min_damping = min_damping
+        try:
+            lo, hi = (float(v) for v in damping_band)
+        except (TypeError, ValueError):
+            raise ValueError(f"damping_band: expected (low, high) in Hz, got {damping_band!r}") from None
+        if not 0.0 <= lo < hi:
+            raise ValueError(f"damping_band: need 0 <= low < high (Hz), got {damping_band!r}")
+        self.damping_band = (lo, hi)
         self.index_gens = tuple(index_gens) if index_gens else designed
         t_clear = max((s.t_cleared or 0.0) - (s.t_disturbance or 0.0) for s in scenarios)
         self.constraints = constraints if constraints is not None else GuidedConstraints.default(t_clear)
@@ -336,14 +361,24 @@ class GPSOProblem:
         t_dist = np.tile([s.t_disturbance or 0.0 for s in self.scenarios], n)
         what = np.full(n * nd, "", dtype=object)
         t_v = np.full(n * nd, np.nan)
+        margin = None
+        if self.min_damping is not None:
+            margin = self.damping(sim)
+            for k in np.flatnonzero(~(margin >= self.min_damping)):       # NaN fails too
+                b = np.arange(k * nd, (k + 1) * nd)
+                what[b], t_v[b] = "small-signal damping", sim.t
+                sim.status[b], sim.t_stop[b] = ST_GUIDED, sim.t
         steps = max(1, int(round(self.chunk / self.dt)))
         while sim.t < self.t_end - 1e-9 and np.any(sim.status == ST_OK):
             dur = min(steps, int(round((self.t_end - sim.t) / self.dt))) * self.dt
             tr = sim.advance(dur)
             self._check(sim, tr, t_dist, what, t_v)
-        J = performance_index(sim.trajectory(), self.index, gens=self.index_gens, alpha=self.alpha,
-                              beta=self.beta, reference=self.angle_reference,
-                              speed_reference=self.speed_reference).reshape(n, nd)
+        if sim.t > 0.0:
+            J = performance_index(sim.trajectory(), self.index, gens=self.index_gens, alpha=self.alpha,
+                                  beta=self.beta, reference=self.angle_reference,
+                                  speed_reference=self.speed_reference).reshape(n, nd)
+        else:                                    # every particle rejected before it ran
+            J = np.full((n, nd), np.inf)
         ok = (sim.status == ST_OK).reshape(n, nd)
         feasible = ok.all(axis=1) & np.isfinite(J).all(axis=1)
         Jsum = np.where(feasible, J.sum(axis=1), np.inf)
@@ -354,8 +389,19 @@ class GPSOProblem:
                 first[k] = "simulation stopped (" + sim.status_text(int(np.argmax(~ok[k])) + k * nd) + ")"
         self.calls += 1
         self.last = Evaluation(Jsum, feasible, first, np.nanmin(np.where(np.isnan(t_v), np.inf, t_v), axis=1),
-                               time.perf_counter() - t0)
+                               time.perf_counter() - t0, margin)
         return self.last
+
+    def damping(self, sim) -> np.ndarray:
+        """Small-signal margin per particle of ``sim`` (one scenario each: every disturbance
+        of a particle starts from the same operating point): the smallest damping ratio of
+        its modes (:func:`dgenv.smallsignal.stability_margin`), NaN where the initial point
+        is no equilibrium."""
+        from ..smallsignal import EQ_TOL, damping_batch
+
+        nd = len(self.scenarios)
+        m, resid = damping_batch(sim, np.arange(0, sim.batch, nd), freq_band=self.damping_band)
+        return np.where(resid <= EQ_TOL, m, np.nan)
 
     def _check(self, sim, tr, t_dist, what, t_v):
         """Stop every running scenario whose records in ``tr`` leave a guided constraint."""
@@ -488,13 +534,22 @@ def design(problem: GPSOProblem, *, variant: str = "modern", n_particles: int = 
     res = pso(problem, problem.bounds, variant=variant, n_particles=n_particles, max_iter=max_iter,
               stall_iter=stall_iter, seed=seed, progress=progress)
     ev = problem.evaluate(None)
-    baseline = {"what": "the case's own controller settings", "J": float(ev.J[0]) if ev.feasible[0] else None,
-                "feasible": bool(ev.feasible[0]), "violation": ev.violation[0]}
+    damp = lambda e: None if e is None or e.damping is None or not np.isfinite(e.damping[0]) \
+        else float(e.damping[0])  # noqa: E731
+    baseline = {"what": "the case's own controller settings" + (" (with base_settings)" if problem.base_settings
+                                                                 else ""),
+                "J": float(ev.J[0]) if ev.feasible[0] else None,
+                "feasible": bool(ev.feasible[0]), "violation": ev.violation[0], "damping": damp(ev)}
     best = res.x if res.x is not None else np.full(problem.n_dims, np.nan)
     ev = problem.evaluate(best[None, :]) if res.x is not None else None
+    check = {} if problem.min_damping is None else {
+        "min_damping": problem.min_damping, "best_damping": damp(ev),
+        "damping_band": [problem.damping_band[0], problem.damping_band[1] if math.isfinite(problem.damping_band[1])
+                         else None]}
     return DesignResult(
         case=problem.case.name, names=problem.names, x=[float(v) for v in best], J=float(res.f) if res.feasible else None,
         feasible=bool(res.feasible), settings=settings_of(problem, best) if res.x is not None else {},
         index=problem.index, scenarios=[s.to_dict() for s in problem.scenarios],
-        constraints={**problem.constraints.to_dict(), "best_violation": ev.violation[0] if ev else "none feasible"},
+        constraints={**problem.constraints.to_dict(), **check,
+                     "best_violation": ev.violation[0] if ev else "none feasible"},
         pso=res.to_dict(), baseline=baseline, wall_s=time.perf_counter() - t0)

@@ -114,8 +114,10 @@ def _claims(results, agents) -> list:
         "20 ms faults, inside it, have a feasible design"))
 
     out.append(claim("... and updates the local agents' neural networks", "5.4.1 C", None,
-                     "not implemented (issue 6: retraining on a disturbance a local agent failed to recognise)",
-                     "the classifiers are trained once, before the study (docs/agents.md)"))
+                     "not run in this study: the mechanism exists (agents_reference/retraining.py, "
+                     "MASPolicy(trainer=...); docs/agents.md: a fault the networks missed is named by all three "
+                     "after one retraining), but a retraining costs about a minute per network",
+                     "the study runs with the shipped networks, trained once before it"))
 
     one_left = [r for r in missing + found if _stable(r) and sum(x["state"] == "disconnected"
                                                                  for x in r["agents"].values()) == 1]

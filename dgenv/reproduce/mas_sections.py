@@ -20,7 +20,8 @@ from ..scenarios import get_set
 from .common import md_table, write_json, write_text
 
 CASE = "ieee37_3mt"
-SWARM = dict(n_particles=12, max_iter=5, stall_iter=3)
+SWARM = dict(n_particles=20, max_iter=10, stall_iter=4)   # the global agent's own defaults: with the
+#   5 % damping check, 12 x 5 found nothing feasible in most classes (1-8 % of the box is damped)
 
 
 def run(out_dir: str, arch: str = "modern", swarm: dict = None, limit: int = None) -> dict:

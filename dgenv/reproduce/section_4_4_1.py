@@ -105,8 +105,10 @@ def _claims(results, agents) -> list:
         "opened on the trunk islands the MTs with more load than they carry"))
 
     out.append(claim("... and updates the local agents' neural networks", "4.4.1 C", None,
-                     "not implemented (issue 6: retraining on a disturbance a local agent failed to recognise)",
-                     "the classifiers are trained once, before the study (docs/agents.md)"))
+                     "not run in this study: the mechanism exists (agents_reference/retraining.py, "
+                     "MASPolicy(trainer=...); docs/agents.md: a fault the networks missed is named by all three "
+                     "after one retraining), but a retraining costs about a minute per network",
+                     "the study runs with the shipped networks, trained once before it"))
 
     right = {a: [r["agents"][a]["named_right"] for r in found_paper] for a in agents}
     applied = [all(r["agents"][a]["applied"] for a in agents) for r in found_paper]
@@ -205,22 +207,28 @@ def _tail_table(results, agents) -> str:
 
 
 def _why_not_lower(pairs) -> str:
-    """Why a stored or learned setting did not lower J: the GPSO behind it did not beat the
-    case's own PSS on its design fault, or it was designed for another clearing time."""
+    """Why a stored or learned setting did not lower J: the database's settings are designed for
+    another fault (150 ms, line kept) and must pass the 5 % damping check, the global agent may
+    have kept the settings in force."""
     from agents_reference import shipped_database
 
     db = shipped_database(CASE)
-    worse_db = sorted(k.split("/")[0] for k, e in db.entries.items() if e["J"] is not None
-                      and e["J"] >= e["provenance"].get("J_case_settings", float("inf")))
+    incumbent = sorted(k.split("/")[0] for k, e in db.entries.items()
+                       if e.get("provenance", {}).get("method") == "incumbent")
     not_lower = sorted({f["line"] for f, m in pairs if f["j_sum"] > m["j_sum"]})
-    worse_gca = [_key(m) for _, m in pairs if m.get("gca_J") is not None and m["gca_J"] >= m["gca_J_before"]]
+    kept = [_key(m) for _, m in pairs if str(m.get("learned") or "").startswith("kept")]
     lower = sorted({f["line"] for f, _ in pairs} - set(not_lower))
-    return (f"the stored setting is worse on lines {', '.join(not_lower)}: the database's GPSO (20 particles, up "
-            f"to 10 generations, on 150 ms faults with the line kept) did not beat the case's own PSS for "
-            f"{len(worse_db)} of {len(db)} classes ({', '.join(worse_db)}), and the database stores its best anyway; "
-            "elsewhere the design was made for another clearing time. The global agent's small swarm likewise "
-            f"stored designs worse than the settings in force ({', '.join(worse_gca) or 'none'})"
-            + (f"; on lines {', '.join(lower)} the stored settings lower J in every stable pair" if lower else ""))
+    text = (f"the stored setting is worse on lines {', '.join(not_lower) or 'none'}: the database's settings "
+            "are GPSO designs for a 150 ms fault with the line kept that had to beat the case's own PSS there and "
+            "pass a 5 % damping check at the operating point (docs/gpso.md); at other clearing times they need "
+            "not be better")
+    if incumbent:
+        text += f"; {len(incumbent)} of {len(db)} classes keep the case's own PSS ({', '.join(incumbent)})"
+    if kept:
+        text += f"; the global agent kept the settings in force for {', '.join(kept)}"
+    if lower:
+        text += f"; on lines {', '.join(lower)} the stored settings lower J in every stable pair"
+    return text
 
 
 def _ccts(results) -> str:
