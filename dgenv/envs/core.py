@@ -214,6 +214,7 @@ class _SimEntry:
 
     def __init__(self, core, op, system):
         cfg = core.cfg
+        self.k0_default = None         # whether the initial setting is the case's own (EpisodeCore)
         dt = cfg.dt
         if dt is None:
             h0 = choose_step(system)
@@ -457,7 +458,8 @@ class EpisodeCore:
         for e, bs in by_entry.values():
             bs = np.array(bs)
             if self.discrete:
-                self._write_settings(e, bs, np.full((len(bs), self.A), k0))
+                if not self._initial_is_default(e):     # reset already put the case's settings back
+                    self._write_settings(e, bs, np.full((len(bs), self.A), k0))
             else:
                 self.params[bs] = self._params_in_force(e, bs)
         if self.record_all:
@@ -467,6 +469,13 @@ class EpisodeCore:
         self._update_masks(idx)
 
     # ---------------- actions ----------------
+    def _initial_is_default(self, e) -> bool:
+        """Whether the initial setting equals the case's own stabiliser rows of entry ``e``."""
+        if e.k0_default is None:
+            e.k0_default = self._pss_table is not None and bool(np.array_equal(
+                self._pss_table[:, self.cfg.initial_setting], e.system.pss[self.machine_slots]))
+        return e.k0_default
+
     def _write_settings(self, e, bs, k):
         """Write setting ``k[i, a]`` (>= 0) of agent ``a`` into scenario ``bs[i]`` of ``e``."""
         sim = e.sim

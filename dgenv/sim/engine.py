@@ -199,6 +199,14 @@ class Simulator:
                 raise IndexError(f"scenario index out of range [0, {self.batch})")
         return idx
 
+    def _scenario_list(self, scenarios) -> list:
+        """:meth:`_scenarios` as a Python list (for loops; a list of ints is checked as it is)."""
+        if isinstance(scenarios, list) and all(type(b) is int for b in scenarios):
+            if scenarios and (min(scenarios) < 0 or max(scenarios) >= self.batch):
+                raise IndexError(f"scenario index out of range [0, {self.batch})")
+            return scenarios
+        return self._scenarios(scenarios).tolist()
+
     def add_events(self, events: Iterable, scenarios=None) -> None:
         """Schedule events (``dgenv.sim.events``) for the given scenarios (default: all)."""
         acts = []
@@ -215,7 +223,7 @@ class Simulator:
                 probe = self._transition(probe, action)
             self._validated.add(key)
         pending = self._pending
-        for b in self._scenarios(scenarios).tolist():
+        for b in self._scenario_list(scenarios):
             pend = pending[b]
             pending[b] = acts.copy() if not pend else sorted(pend + acts, key=_time_of)
 
@@ -278,7 +286,7 @@ class Simulator:
             self._transition(key[0], action)
             self._validated.add(key)
         pending = self._pending
-        for b in self._scenarios(scenarios).tolist():
+        for b in self._scenario_list(scenarios):
             pend = pending[b]
             if not pend or pend[-1][0] <= t:
                 pend.append((t, action))
@@ -392,20 +400,25 @@ class Simulator:
     # ---------------- integration ----------------
     def _schedule(self, b: int, t1: float):
         """Take scenario ``b``'s pending actions up to ``t1`` s: their times and pool states."""
+        pend = self._pending[b]             # sorted by time
+        lim = t1 + 1e-9
+        n = 0
+        for t, _ in pend:
+            if t > lim:
+                break
+            n += 1
         ts, ss = [], []
         k = self._cond_k[b]
-        later = []
-        for t, action in self._pending[b]:
-            if t <= t1 + 1e-9:
-                k = self._transition(k, action)
-                if ts and abs(ts[-1] - t) < 1e-12:
-                    ss[-1] = k
-                else:
-                    ts.append(t)
-                    ss.append(k)
+        trans = self._trans
+        for t, action in pend[:n]:
+            k2 = trans.get((k, action))
+            k = k2 if k2 is not None else self._transition(k, action)
+            if ts and abs(ts[-1] - t) < 1e-12:
+                ss[-1] = k
             else:
-                later.append((t, action))
-        self._pending[b] = later
+                ts.append(t)
+                ss.append(k)
+        self._pending[b] = pend[n:]
         self._cond_k[b] = k
         self._cond[b] = self._pool_conds[k]
         return ts, ss
