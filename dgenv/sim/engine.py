@@ -353,7 +353,7 @@ class Simulator:
         self.j_speed[b] = 0.0
         c0 = self._cond0
         k0 = self._pool_id(c0)
-        for i in b:
+        for i in b.tolist():
             self._cond[i] = c0
             self._cond_k[i] = k0
             self._pending[i] = []
