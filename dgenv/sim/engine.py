@@ -194,18 +194,20 @@ class Simulator:
         else:
             idx = np.atleast_1d(np.asarray(scenarios, dtype=np.int64))
         if idx.size:
-            vals = idx.tolist() if idx.size <= 16 else (int(idx.min()), int(idx.max()))   # small: no ufunc calls
-            if min(vals) < 0 or max(vals) >= self.batch:
-                raise IndexError(f"scenario index out of range [0, {self.batch})")
+            self._check_range(idx.tolist() if idx.size <= 16 else (int(idx.min()), int(idx.max())))   # small: no ufunc
         return idx
 
     def _scenario_list(self, scenarios) -> list:
         """:meth:`_scenarios` as a Python list (for loops; a list of ints is checked as it is)."""
         if isinstance(scenarios, list) and all(type(b) is int for b in scenarios):
-            if scenarios and (min(scenarios) < 0 or max(scenarios) >= self.batch):
-                raise IndexError(f"scenario index out of range [0, {self.batch})")
+            if scenarios:
+                self._check_range(scenarios)
             return scenarios
         return self._scenarios(scenarios).tolist()
+
+    def _check_range(self, vals) -> None:
+        if min(vals) < 0 or max(vals) >= self.batch:
+            raise IndexError(f"scenario index out of range [0, {self.batch})")
 
     def add_events(self, events: Iterable, scenarios=None) -> None:
         """Schedule events (``dgenv.sim.events``) for the given scenarios (default: all)."""
@@ -216,6 +218,11 @@ class Simulator:
                     raise ValueError(f"{type(ev).__name__} at t={t} s is in the past (now t={self.t} s)")
                 acts.append((float(t), action))
         acts.sort(key=_time_of)
+        self._queue(acts, scenarios)
+
+    def _queue(self, acts: list, scenarios) -> None:
+        """Add time-sorted ``(t, action)`` pairs to the pending lists of ``scenarios``, after
+        checking (once per starting condition and sequence) that every action applies."""
         key = (self._cond_k[0], tuple(a for _, a in acts))
         if key not in self._validated:           # validates ids before anything is written
             probe = key[0]
@@ -225,7 +232,10 @@ class Simulator:
         pending = self._pending
         for b in self._scenario_list(scenarios):
             pend = pending[b]
-            pending[b] = acts.copy() if not pend else sorted(pend + acts, key=_time_of)
+            if not pend or not acts or pend[-1][0] <= acts[0][0]:
+                pending[b] = pend + acts
+            else:
+                pending[b] = sorted(pend + acts, key=_time_of)
 
     def set_param(self, model: str, idx, field: str, values, scenarios=None) -> None:
         """Set a controller parameter (``IEEEST.KS``, ``LFPI.kp``, ``SEXS.K`` ...) per scenario."""
@@ -280,18 +290,7 @@ class Simulator:
         The same as ``add_events([GenSwitch(gen, self.t, online)], scenarios)``, without building
         the event (the environments call it every interval an agent switches).
         """
-        t, action = self.t, ("gen", gen, bool(online))
-        key = (self._cond_k[0], (action,))
-        if key not in self._validated:
-            self._transition(key[0], action)
-            self._validated.add(key)
-        pending = self._pending
-        for b in self._scenario_list(scenarios):
-            pend = pending[b]
-            if not pend or pend[-1][0] <= t:
-                pend.append((t, action))
-            else:
-                pending[b] = sorted(pend + [(t, action)], key=_time_of)
+        self._queue([(self.t, ("gen", gen, bool(online)))], scenarios)
 
     def resynchronise(self, gen, scenarios=None) -> None:
         """Align a disconnected SOFC's inverter angle with its bus before it reconnects.
