@@ -24,8 +24,8 @@ from __future__ import annotations
 import os
 
 from .common import md_table, write_json, write_text
-from .mas_sections import (SWARM, claim, claims_table, misses, pipeline_checks, plot_j_vs_clearing, plot_speeds,
-                           result_table, run_mas_set, share, write_agent_csv)
+from .mas_sections import (SWARM, ccts, claim, claims_table, misses, pipeline_checks, plot_j_vs_clearing, plot_speeds,
+                           result_table, run_mas_set, scenario_key, share, split_results, stable, write_agent_csv)
 
 CASE = "aens"
 SET = "chapter-5"
@@ -72,16 +72,9 @@ def run(out_dir: str, arch: str = "modern", swarm: dict = None, limit: int = Non
     return {"results": slim, "findings": claims, "checks": checks}
 
 
-def _stable(ep) -> bool:
-    return ep is not None and ep["verdict"] == "stable"
-
 
 def _claims(results, agents) -> list:
-    paper = [r for r in results if r["paper"]]
-    missing = [r for r in results if r["database"] == "missing"]
-    found = [r for r in results if r["database"] == "found"]
-    miss_paper = [r for r in paper if r["database"] == "missing"]
-    found_paper = [r for r in paper if r["database"] == "found"]
+    paper, missing, found, miss_paper, found_paper = split_results(results)
     out = []
 
     les_paper = [r["les"] for r in miss_paper]
@@ -92,10 +85,10 @@ def _claims(results, agents) -> list:
         "the global agent", "5.4.1 C", bool(miss_paper) and all(n > 0 for n in les_paper) if miss_paper else None,
         f"LES in {share(n > 0 for n in les_paper)} of the printed (100 ms) scenarios; over all clearing times "
         f"{len(les_any)} of {len(missing)} missing scenarios send LES "
-        f"({', '.join(sorted({_key(r) for r in les_any})) or 'none'}),"
+        f"({', '.join(sorted({scenario_key(r) for r in les_any})) or 'none'}),"
         f" every time from both generators",
         "" if not lost_early else
-        f"the 100 ms faults are beyond the ship's critical clearing time ({_ccts(miss_paper)}): the generators "
+        f"the 100 ms faults are beyond the ship's critical clearing time ({ccts(miss_paper)}): the generators "
         f"(H = 0.1 s) run away and the episode ends ({', '.join(sorted({r['verdict'] for r in lost_early}))} at "
         f"{min(r['t_end'] for r in lost_early):.2f}-{max(r['t_end'] for r in lost_early):.2f} s) before the local "
         "agent's 1 s persistence test can disconnect anything; at 50 ms both agents disconnect after 1 s (a GES)"))
@@ -106,7 +99,7 @@ def _claims(results, agents) -> list:
         "The global agent generates or designs a controller for this specific disturbance", "5.4.1 C",
         bool(missing) and len(designed) == len(missing) if missing else None,
         f"designed in {len(designed)} of {len(missing)} missing scenarios "
-        f"({', '.join(_key(r) for r in designed) or 'none'}); "
+        f"({', '.join(scenario_key(r) for r in designed) or 'none'}); "
         f"no feasible setting in {len(infeasible)}",
         "" if len(designed) == len(missing) else
         "beyond the critical clearing time no PSS setting keeps the generators inside the guided constraints "
@@ -119,7 +112,7 @@ def _claims(results, agents) -> list:
                      "after one retraining), but a retraining costs about a minute per network",
                      "the study runs with the shipped networks, trained once before it"))
 
-    one_left = [r for r in missing + found if _stable(r) and sum(x["state"] == "disconnected"
+    one_left = [r for r in missing + found if stable(r) and sum(x["state"] == "disconnected"
                                                                  for x in r["agents"].values()) == 1]
     out.append(claim(
         "The AENS is powered by the second generator (one generator disconnected, the ship stays up)", "5.4.1 C",
@@ -133,7 +126,7 @@ def _claims(results, agents) -> list:
 
     right = {a: [r["agents"][a]["named_right"] for r in found_paper] for a in agents}
     applied = [all(r["agents"][a]["applied"] for a in agents) for r in found_paper]
-    stable_fp = [_stable(r) for r in found_paper]
+    stable_fp = [stable(r) for r in found_paper]
     out.append(claim(
         "Classified and adapted: the disturbance is classified by the neural network, the local agents adapt "
         "the controller, and both local and global goals are satisfied", "5.4.1 C",
@@ -146,15 +139,15 @@ def _claims(results, agents) -> list:
         + misses(found_paper, agents) + " (an unrecognised fault leaves the agent's controller as it is; from G_S "
         "a fault at bus 1, across the bus-tie, looks much like one at its own bus 11)"))
 
-    st_paper = [_stable(r) for r in paper]
-    st20 = [_stable(r) for r in results if r["duration_ms"] == 20]
+    st_paper = [stable(r) for r in paper]
+    st20 = [stable(r) for r in results if r["duration_ms"] == 20]
     out.append(claim(
         "In both scenarios (faults near bus 1 and near bus 3, 0.1-0.2 s) system stability is achieved using "
         "the proposed algorithm", "5.4.1 C", all(st_paper) if paper else None,
         f"stable in {share(st_paper)} printed-clearing episodes (both modes, both database cases); at 20 ms "
         f"{share(st20)}",
         "" if all(st_paper) or not paper else
-        f"with Table F.2's inertia (H = 0.1028 s) the critical clearing times are {_ccts(results)}; a 100 ms "
+        f"with Table F.2's inertia (H = 0.1028 s) the critical clearing times are {ccts(results)}; a 100 ms "
         "bolted fault is 2.5-4 times longer, and no excitation setting can return the energy gained while the "
         "fault is on (docs/cases.md; `dgenv reproduce aens-open-loop`). At 20 ms, inside the CCT, the MAS "
         "keeps the ship stable except where opening line 1-2 sheds half the load and the droop governors settle "
@@ -177,10 +170,10 @@ def _claims(results, agents) -> list:
     for r in missing:
         f = next((x for x in found if x["line"] == r["line"] and x["duration_ms"] == r["duration_ms"]
                   and x["mode"] == r["mode"]), None)
-        if f is not None and _stable(f) and _stable(r):
+        if f is not None and stable(f) and stable(r):
             pairs.append((f, r))
     lower = [f["j_sum"] <= m["j_sum"] for f, m in pairs]
-    learned = [m["after"]["j_sum"] < m["j_sum"] for _, m in pairs if _stable(m.get("after"))]
+    learned = [m["after"]["j_sum"] < m["j_sum"] for _, m in pairs if stable(m.get("after"))]
     gain = [100 * (f["j_sum"] / m["j_sum"] - 1) for f, m in pairs if m["j_sum"] > 0]
     out.append(claim(
         "A fixed PSS may be ineffective after a large disturbance; with the MAS (the setting adapted to the "
@@ -193,18 +186,6 @@ def _claims(results, agents) -> list:
     return out
 
 
-def _key(r) -> str:
-    return f"{r['line']}/{r['duration_ms']}ms/{r['mode']}"
-
-
-def _ccts(results) -> str:
-    c = {}
-    for r in results:
-        v = r.get("cct_s")
-        if isinstance(v, (int, float)):
-            c[(r["line"], r["mode"])] = v
-    return ", ".join((f"{1000 * v:.0f} ms" if v > 0 else "none (lost at any clearing)") + f" ({k[0]}, line {k[1]})"
-                     for k, v in sorted(c.items())) or "n/a"
 
 
 def _report(results, agents, claims, checks, figs, freq, arch) -> str:
@@ -281,7 +262,7 @@ dissertation's clearing time. The environment's 1547 frequency trip is off (modu
 ## Differences, explained
 
 - **The ship's inertia decides everything.** Table F.2's H = 0.1028 s (kept as printed) makes the
-  critical clearing times {_ccts(results)} (the set's calibration, docs/scenarios.md). The
+  critical clearing times {ccts(results)} (the set's calibration, docs/scenarios.md). The
   dissertation's 100 ms faults are far beyond them: the generators gain about 0.25 pu of speed while
   the fault is on, the engine stops the run (speed beyond 1 +- 0.5 pu) within 0.3-0.4 s, and
   neither the PSS setting nor the local agent's protection (1 s persistence) acts in time. The

@@ -310,11 +310,7 @@ def plot_speeds(path, results, agents, title) -> bool:
         ax.set_ylabel("speed deviation (pu, as observed: clipped at 0.1)", fontsize=8)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
+    return _save_figure(fig, path, title)
 
 
 def plot_j_vs_clearing(path, results, agents, title) -> bool:
@@ -348,6 +344,46 @@ def plot_j_vs_clearing(path, results, agents, title) -> bool:
         ax.set_title(f"line {mode} (x: episode lost)", fontsize=9)
         ax.grid(True, alpha=0.3, which="both")
         ax.legend(fontsize=6)
+    return _save_figure(fig, path, title)
+
+
+def stable(ep) -> bool:
+    """Whether an episode record ended stable (None: not run)."""
+    return ep is not None and ep["verdict"] == "stable"
+
+
+def scenario_key(r) -> str:
+    """``line/duration ms/mode`` of a result row (the report's short name)."""
+    return f"{r['line']}/{r['duration_ms']}ms/{r['mode']}"
+
+
+def split_results(results) -> tuple:
+    """``(paper, missing, found, missing printed, found printed)`` rows of a MAS study."""
+    paper = [r for r in results if r["paper"]]
+    return (paper, [r for r in results if r["database"] == "missing"],
+            [r for r in results if r["database"] == "found"],
+            [r for r in paper if r["database"] == "missing"], [r for r in paper if r["database"] == "found"])
+
+
+def cct_text(v) -> str:
+    if v == "inf" or v == float("inf"):
+        return "none: stable at every clearing tried, to 1 s"
+    return f"{1000 * v:.0f} ms" if v > 0 else "none: lost at any clearing"
+
+
+def ccts(results) -> str:
+    """The critical clearing times of the rows' (line, mode) pairs, as text."""
+    c = {}
+    for r in results:
+        v = r.get("cct_s")
+        if isinstance(v, (int, float)) or v == "inf":
+            c[(r["line"], r["mode"])] = v
+    return ", ".join(cct_text(v) + f" ({k[0]}, line {k[1]})" for k, v in sorted(c.items())) or "n/a"
+
+
+def _save_figure(fig, path, title) -> bool:
+    import matplotlib.pyplot as plt
+
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

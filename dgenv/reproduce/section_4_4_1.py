@@ -18,8 +18,8 @@ from __future__ import annotations
 import os
 
 from .common import md_table, write_json, write_text
-from .mas_sections import (SWARM, claim, claims_table, misses, pipeline_checks, plot_j_vs_clearing, plot_speeds,
-                           result_table, run_mas_set, share, write_agent_csv)
+from .mas_sections import (SWARM, ccts, claim, claims_table, misses, pipeline_checks, plot_j_vs_clearing, plot_speeds,
+                           result_table, run_mas_set, scenario_key, share, split_results, stable, write_agent_csv)
 
 CASE = "ieee37_2mt"
 SET = "section-4.4.1"
@@ -56,42 +56,32 @@ def run(out_dir: str, arch: str = "modern", swarm: dict = None, limit: int = Non
     return {"results": slim, "findings": claims, "checks": checks}
 
 
-def _stable(ep) -> bool:
-    return ep is not None and ep["verdict"] == "stable"
-
-
-def _key(r) -> str:
-    return f"{r['line']}/{r['duration_ms']}ms/{r['mode']}"
 
 
 def _claims(results, agents) -> list:
-    paper = [r for r in results if r["paper"]]
-    missing = [r for r in results if r["database"] == "missing"]
-    found = [r for r in results if r["database"] == "found"]
-    miss_paper = [r for r in paper if r["database"] == "missing"]
-    found_paper = [r for r in paper if r["database"] == "found"]
+    paper, missing, found, miss_paper, found_paper = split_results(results)
     out = []
 
     les_paper = [r["les"] for r in miss_paper]
     les_any = [r for r in missing if r["les"]]
-    rode = [r for r in miss_paper if _stable(r) and not r["les"]]
+    rode = [r for r in miss_paper if stable(r) and not r["les"]]
     out.append(claim(
         "No suitable controller in the database for both microturbines: the local agents disconnect the "
         "microturbines and send a LES to the global agent", "4.4.1 C",
         all(n == len(agents) for n in les_paper) if miss_paper else None,
         f"both LES in {share(n == len(agents) for n in les_paper)} printed scenarios, some LES in "
         f"{share(n > 0 for n in les_paper)}; over the whole set {len(les_any)} of {len(missing)} missing scenarios "
-        f"({', '.join(_key(r) for r in les_any) or 'none'})",
+        f"({', '.join(scenario_key(r) for r in les_any) or 'none'})",
         "" if all(n == len(agents) for n in les_paper) or not miss_paper else
-        (f"with this suite's standard models the MTs ride through {share(_stable(r) for r in miss_paper)} of these "
+        (f"with this suite's standard models the MTs ride through {share(stable(r) for r in miss_paper)} of these "
          "faults with the case's own PSS (critical clearing times: "
-         f"{_ccts(miss_paper)}), so no violation persists for the agents' 1 s and nothing is disconnected; "
+         f"{ccts(miss_paper)}), so no violation persists for the agents' 1 s and nothing is disconnected; "
          "the agents report the disturbance as classified without a stored controller, which is what "
          "triggers the global agent here (docs/agents.md)" if rode else "")
         + ("; the other episodes, with the line opened, island MTs with more load than they carry and are ended "
            "by the 1547 frequency trip ("
-           + ", ".join(f"{_key(r)} at {r['t_end']:.2f} s" for r in miss_paper if not _stable(r) and not r["les"])
-           + ") before the 1 s persistence test" if any(not _stable(r) and not r["les"] for r in miss_paper)
+           + ", ".join(f"{scenario_key(r)} at {r['t_end']:.2f} s" for r in miss_paper if not stable(r) and not r["les"])
+           + ") before the 1 s persistence test" if any(not stable(r) and not r["les"] for r in miss_paper)
            else "")))
 
     designed = [r for r in missing if (r.get("learned") or "").startswith("designed")]
@@ -112,7 +102,7 @@ def _claims(results, agents) -> list:
 
     right = {a: [r["agents"][a]["named_right"] for r in found_paper] for a in agents}
     applied = [all(r["agents"][a]["applied"] for a in agents) for r in found_paper]
-    ok = [_stable(r) and not r["les"] for r in found_paper if r["mode"] == "keep"]
+    ok = [stable(r) and not r["les"] for r in found_paper if r["mode"] == "keep"]
     out.append(claim(
         "Classified and adapted: the disturbance is classified by the neural network, the local agents adapt "
         "the controller, and both local and global goals are satisfied", "4.4.1 C",
@@ -124,9 +114,9 @@ def _claims(results, agents) -> list:
         "line keeps its controller, one that names a wrong line applies that line's setting"))
 
     for mode, label in (("keep", "the line kept"), ("trip", "the line opened (PST's clearing)")):
-        st = [_stable(r) or _stable(r.get("after")) for r in paper if r["mode"] == mode]
-        st_first = [_stable(r) for r in paper if r["mode"] == mode]
-        lost = [r for r in paper if r["mode"] == mode and not _stable(r)]
+        st = [stable(r) or stable(r.get("after")) for r in paper if r["mode"] == mode]
+        st_first = [stable(r) for r in paper if r["mode"] == mode]
+        lost = [r for r in paper if r["mode"] == mode and not stable(r)]
         out.append(claim(
             f"In all three simulated scenarios system stability is achieved using the proposed algorithm ({label})",
             "4.4.1 C", all(st_first) if st_first else None,
@@ -135,9 +125,9 @@ def _claims(results, agents) -> list:
             "" if all(st_first) or not st_first else
             "opening line 1-2 islands the whole feeder (380 kW of MTs against 814 kW of load) and opening 10-11 "
             "islands MT1 (bus 13) with the loads beyond bus 10: the island's frequency leaves the 1547 band "
-            f"whatever the controller (lost: {', '.join(_key(r) + ' ' + r['database'] for r in lost)})"
+            f"whatever the controller (lost: {', '.join(scenario_key(r) + ' ' + r['database'] for r in lost)})"
             if mode == "trip" else
-            f"lost: {', '.join(_key(r) + ' ' + r['database'] + ' (' + r['verdict'] + ')' for r in lost)}"))
+            f"lost: {', '.join(scenario_key(r) + ' ' + r['database'] + ' (' + r['verdict'] + ')' for r in lost)}"))
 
     eps = [(r, a) for r in results for a in agents if r["agents"][a]["recorded"]]
     right_all = [r["agents"][a]["named_right"] for r, a in eps]
@@ -152,11 +142,11 @@ def _claims(results, agents) -> list:
 
     pairs = []
     for r in missing:
-        f = next((x for x in found if _key(x) == _key(r)), None)
-        if f is not None and _stable(f) and _stable(r):
+        f = next((x for x in found if scenario_key(x) == scenario_key(r)), None)
+        if f is not None and stable(f) and stable(r):
             pairs.append((f, r))
     lower = [f["j_sum"] <= m["j_sum"] for f, m in pairs]
-    learned = [m["after"]["j_sum"] < m["j_sum"] for _, m in pairs if _stable(m.get("after"))]
+    learned = [m["after"]["j_sum"] < m["j_sum"] for _, m in pairs if stable(m.get("after"))]
     gain = [100 * (f["j_sum"] / m["j_sum"] - 1) for f, m in pairs if m["j_sum"] > 0]
     out.append(claim(
         "Controllers tuned at one operating condition may be ineffective or harmful after a large disturbance; "
@@ -170,12 +160,12 @@ def _claims(results, agents) -> list:
     # Section 4.5's summary of Table 4.9, checked on this feeder's faults
     mono, closer = [], []
     for line in dict.fromkeys(r["line"] for r in found):
-        rs = sorted((r for r in found if r["line"] == line and r["mode"] == "keep" and _stable(r)),
+        rs = sorted((r for r in found if r["line"] == line and r["mode"] == "keep" and stable(r)),
                     key=lambda r: r["duration_ms"])
         if len(rs) >= 2:
             mono.append(all(a["j_sum"] < b["j_sum"] for a, b in zip(rs, rs[1:])))
     for ms in sorted({r["duration_ms"] for r in found}):
-        j = {r["line"]: r["j_sum"] for r in found if r["mode"] == "keep" and r["duration_ms"] == ms and _stable(r)}
+        j = {r["line"]: r["j_sum"] for r in found if r["mode"] == "keep" and r["duration_ms"] == ms and stable(r)}
         if "30-31" in j and "10-11" in j:
             closer.append(j["10-11"] > j["30-31"])
     out.append(claim(
@@ -195,11 +185,11 @@ def _tail_table(results, agents) -> str:
     for r in results:
         if r["database"] != "found" or r["mode"] != "keep" or not r["paper"]:
             continue
-        m = next((x for x in results if x["database"] == "missing" and _key(x) == _key(r)), None)
+        m = next((x for x in results if x["database"] == "missing" and scenario_key(x) == scenario_key(r)), None)
         a, b = (int(v) for v in r["line"].split("-"))
         hit = {g: db.lookup(g, (a, b), 0) for g in agents}
         fmt = lambda v: "-" if v is None else f"{v:.2g}"  # noqa: E731
-        rows.append([_key(r), " / ".join("-" if hit[g] is None else f"{hit[g][0]['KS']:.1f}" for g in agents),
+        rows.append([scenario_key(r), " / ".join("-" if hit[g] is None else f"{hit[g][0]['KS']:.1f}" for g in agents),
                      " / ".join(fmt(r["agents"][g]["tail_dev"]) for g in agents),
                      " / ".join(fmt(m["agents"][g]["tail_dev"]) for g in agents) if m else "-"])
     return md_table(["scenario", f"stored Ks ({' / '.join(agents)})", "stored settings", "case's PSS (missing)"],
@@ -216,7 +206,7 @@ def _why_not_lower(pairs) -> str:
     incumbent = sorted(k.split("/")[0] for k, e in db.entries.items()
                        if e.get("provenance", {}).get("method") == "incumbent")
     not_lower = sorted({f["line"] for f, m in pairs if f["j_sum"] > m["j_sum"]})
-    kept = [_key(m) for _, m in pairs if str(m.get("learned") or "").startswith("kept")]
+    kept = [scenario_key(m) for _, m in pairs if str(m.get("learned") or "").startswith("kept")]
     lower = sorted({f["line"] for f, _ in pairs} - set(not_lower))
     text = (f"the stored setting is worse on lines {', '.join(not_lower) or 'none'}: the database's settings "
             "are GPSO designs for a 150 ms fault with the line kept that had to beat the case's own PSS there and "
@@ -231,19 +221,6 @@ def _why_not_lower(pairs) -> str:
     return text
 
 
-def _ccts(results) -> str:
-    c = {}
-    for r in results:
-        v = r.get("cct_s")
-        if isinstance(v, (int, float)) or v == "inf":
-            c[(r["line"], r["mode"])] = v
-    return ", ".join(_cct_text(v) + f" ({k[0]}, line {k[1]})" for k, v in sorted(c.items())) or "n/a"
-
-
-def _cct_text(v) -> str:
-    if v == "inf" or v == float("inf"):
-        return "none: stable at every clearing tried, to 1 s"
-    return f"{1000 * v:.0f} ms" if v > 0 else "none: lost at any clearing"
 
 
 def _report(results, agents, claims, figs, arch) -> str:
@@ -311,7 +288,7 @@ clearing time (Figs. 4.26-4.28 give responses, no numbers).
 - **Why no LES where the dissertation has them.** Section 4.4.1 has the local agents disconnect
   and signal the global agent when no controller is stored. With the suite's standard models the
   MTs ride through the printed faults with the line kept even with the case's own PSS (critical clearing times
-  {_ccts([r for r in results if r['paper']])}), so a missing controller costs J_LCA but no
+  {ccts([r for r in results if r['paper']])}), so a missing controller costs J_LCA but no
   violation persists for the agents' 1 s; the global agent is triggered by the agents' report
   "classified, no stored controller" (docs/agents.md), designs, and J falls.
 - **Sustained oscillation with some stored settings.** The database's GPSO scores a design by
