@@ -75,7 +75,7 @@ import scipy.linalg
 from .atomic import write_text_atomic
 from .sim import layout as L
 from .sim.jit import jit
-from .sim.kernel import _evaluate
+from .sim.kernel import _evaluate, zip_scratch
 
 __all__ = [
     "SmallSignalResult", "NotAtEquilibriumError", "linearise", "linearise_batch", "eigen_analysis",
@@ -133,16 +133,16 @@ def _derivatives_many(xs, scen, cur, mp, ep, pp, gp, zpool, vcpool, gonpool, zsp
     """
     ng = xs.shape[1]
     ninj = zpool.shape[1]
-    iinj = np.zeros(ninj + ng, dtype=np.complex128)
-    v = np.zeros(ninj + ng, dtype=np.complex128)
+    iinj, v, nw = zip_scratch(ng, ninj, zsi.shape[0])
     rec = np.zeros((ng, _REC_COLS))
     for r in range(xs.shape[0]):
         b = scen[r]
         c = cur[r]
         for a in range(ninj + ng):
             iinj[a] = 0.0
+        nw[2 * zsi.shape[0], 0] = 0.0     # every point from the same start, by Newton
         _evaluate(xs[r], mp[b], ep[b], pp[b], gp[b], zpool[c], vcpool[c], gonpool[c], zsi, zsp, zspool[c], vmin,
-                  out[r], iinj, v, rec)
+                  out[r], iinj, v, nw, rec)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -55,7 +55,7 @@ def _time_of(timed_action):
 @jit
 def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
                zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
-               rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop):
+               rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop, sc_i, sc_v, sc_n):
     """``kernel.run_batch`` in the calling thread, one scenario after the other.
 
     Same arguments and results; no thread pool is woken, which is faster for small batches and
@@ -65,7 +65,7 @@ def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, 
         c, s, ts = _run_one(x[b], step0, h, nsteps, rec_every, mp[b], ep[b], pp[b], gp[b], cur[b],
                             sw_t[b], sw_s[b], nsw[b], zpool, vcpool, zopool, vcopool, gonpool, zspool,
                             zsi, zsp, vmin, omega_limit, rec_delta[b], rec_omega[b], rec_vt[b], rec_pe[b], rec_qe[b],
-                            rec_vbus[b], jacc[b], status[b])
+                            rec_vbus[b], jacc[b], status[b], sc_i[b], sc_v[b], sc_n[b])
         cur[b] = c
         if status[b] == ST_OK and s != ST_OK:
             t_stop[b] = ts
@@ -164,6 +164,12 @@ class Simulator:
         self.status = np.zeros(batch, dtype=np.int64)
         self.t_stop = np.full(batch, np.nan)
         self.j_speed = np.zeros((batch, sys_.ng))
+        # network scratch per scenario, kept between advance calls (kernel.zip_scratch)
+        nz = sys_.zip_si.shape[0]
+        ninj = sys_.ng + nz
+        self._net_scratch = (np.zeros((batch, ninj + sys_.ng), dtype=np.complex128),
+                             np.zeros((batch, ninj + sys_.ng + 2 * nz), dtype=np.complex128),
+                             np.zeros((batch, 2 * nz + 1, 4 * nz + 3)))
         self._pool_index = {}
         self._pool = []
         self._pool_conds = []          # condition of each pool entry
@@ -350,6 +356,8 @@ class Simulator:
         self.status[b] = ST_OK
         self.t_stop[b] = np.nan
         self.j_speed[b] = 0.0
+        self._net_scratch[0][b] = 0.0        # the ZIP solution starts afresh: same episode, same bits
+        self._net_scratch[2][b] = 0.0
         c0 = self._cond0
         k0 = self._pool_id(c0)
         for i in b.tolist():
@@ -460,7 +468,8 @@ class Simulator:
         self._run(self.x, step0, self.dt, nsteps, self.record_every, self.mach, self.exc, self.pss, self.gov,
                   self._cur, sw_t, sw_s, nsw, zp, vcp, zop, vcop, gonp, zsp,
                   sys_.zip_si, sys_.zip_sp, sys_.zip_vmin,
-                  self.omega_limit, rd, ro, rv, rp, rq, rb, self.j_speed, self.status, self.t_stop)
+                  self.omega_limit, rd, ro, rv, rp, rq, rb, self.j_speed, self.status, self.t_stop,
+                  *self._net_scratch)
         self._step = step0 + nsteps
         times = (step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt
         chunk = Trajectory(sys_, times, rd, ro, rv, rp, rq, rb if self.record == "all" else None)

@@ -23,119 +23,187 @@ import numpy as np
 from . import layout as L
 from .jit import jit
 from .models import exst1, gast, genrou, ieeest, lfpi, motor3, rgov, rowen, sexs, sofc
-from .models.loads import zip_injection_jacobian
+from .models.loads import zip_injection, zip_injection_jacobian
 
 ST_OK, ST_NONFINITE, ST_OVERSPEED, ST_GUIDED = 0, 1, 2, 3
 _EPS_T = 1e-9
-_NEWTON_STEP_TOL = 1e-5    # pu: a Newton update this small leaves a residual ~ its square (< 1e-10)
+_NEWTON_STEP_TOL = 1e-5    # pu: a Newton update this small leaves an error ~ its square (< 1e-10)
+_SOLVE_TOL = 1e-10         # pu: accepted error of a chord solution (estimated from the contraction)
+_CHORD_MAX = 4             # chord updates tried before a fresh Jacobian
+_CHORD_RHO = 0.25          # a contraction of successive chord updates worse than this: fresh Jacobian
 
 
 @jit(inline="always")
-def _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin):
-    """Add the ZIP-load injections: Newton's method on ``v_z = vc_z + Z_zg i_g + Z_zz i_z(v_z)``.
+def _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin, nw):
+    """Add the ZIP-load injections: solve ``v_z = vc_z + Z_zg i_g + Z_zz i_z(v_z)`` for the
+    ``nz`` load-bus voltages, then ``v = z @ iinj + vc`` at the ``ng`` machine buses (the only
+    voltages the caller reads; bus records use ``iinj``).
 
-    The unknowns are the ``nz`` load-bus voltages (``2 nz`` real values; the load current is
-    not analytic in ``v``, see :func:`~dgenv.sim.models.loads.zip_injection_jacobian`), the
-    start is the previous evaluation's load currents (kept in ``iinj``), the linear systems are
-    solved by Gaussian elimination with partial pivoting, and the iteration stops once a Newton
-    update is below 1e-7 pu (the residual left is then of order its square, ~1e-14 pu; one
-    iteration within a step, two or three after an event; at most 20). The machine-bus voltages
-    then follow from ``v = z @ iinj + vc``.
+    The unknowns are ``2 nz`` real values (the load current is not analytic in ``v``, see
+    :func:`~dgenv.sim.models.loads.zip_injection_jacobian`); the start is the previous
+    evaluation's load currents (kept in ``iinj``). Two phases:
+
+    - chord iterations with the inverse of the last Newton Jacobian (kept in ``nw``, see
+      :func:`zip_scratch`), accepted once the estimated remaining error
+      ``|dv| rho / (1 - rho)`` (``rho`` the contraction of successive updates) is below
+      ``_SOLVE_TOL``; abandoned after ``_CHORD_MAX`` updates or a contraction worse than
+      ``_CHORD_RHO``;
+    - otherwise Newton's method with a fresh Jacobian (inverted by Gauss-Jordan elimination
+      with partial pivoting and kept for the next evaluation), stopped once an update is below
+      ``_NEWTON_STEP_TOL`` (the error left is of order its square); at most 20 iterations.
+
+    The caller invalidates the kept inverse (``nw[m, 0] = 0``, ``m = 2 nz``) whenever the
+    network changes (an event); the Newton phase then rebuilds it.
     """
-    n = ng + nz
     m = 2 * nz
-    base = np.empty(nz, dtype=np.complex128)
-    vz = np.empty(nz, dtype=np.complex128)
-    jr = np.empty((nz, 4))
-    jac = np.empty((m, m + 1))
+    sc = v[ng + nz + ng:]
     for k in range(nz):
         acc = vc[ng + k]
         for b in range(ng):
             acc += z[ng + k, b] * iinj[b]
-        base[k] = acc
+        sc[k] = acc                                       # base: linear part of v_z
         for b in range(nz):
             acc += z[ng + k, ng + b] * iinj[ng + b]
-        vz[k] = acc
-    for _ in range(20):
-        for k in range(nz):
-            ik, j11, j12, j21, j22 = zip_injection_jacobian(vz[k], zsi[k] * zscale[k], zsp[k] * zscale[k], vmin)
-            iinj[ng + k] = ik
-            jr[k, 0], jr[k, 1], jr[k, 2], jr[k, 3] = j11, j12, j21, j22
-        for k in range(nz):
-            f = vz[k] - base[k]
-            for b in range(nz):
-                f -= z[ng + k, ng + b] * iinj[ng + b]
-            jac[2 * k, m] = -f.real
-            jac[2 * k + 1, m] = -f.imag
-            for b in range(nz):
-                zr, zi = z[ng + k, ng + b].real, z[ng + k, ng + b].imag
-                d = 1.0 if k == b else 0.0
-                jac[2 * k, 2 * b] = d - (zr * jr[b, 0] - zi * jr[b, 2])
-                jac[2 * k, 2 * b + 1] = -(zr * jr[b, 1] - zi * jr[b, 3])
-                jac[2 * k + 1, 2 * b] = -(zi * jr[b, 0] + zr * jr[b, 2])
-                jac[2 * k + 1, 2 * b + 1] = d - (zi * jr[b, 1] + zr * jr[b, 3])
-        _gauss_solve(jac, m)
-        step = 0.0
-        for k in range(nz):
-            dv = complex(jac[2 * k, m], jac[2 * k + 1, m])
-            vz[k] += dv
-            step = max(step, abs(dv))
-        if step < _NEWTON_STEP_TOL:
-            break
+        sc[nz + k] = acc                                  # v_z, first guess
+    done = False
+    if nw[m, 0] > 0.0:
+        prev = 0.0
+        for it in range(_CHORD_MAX):
+            for k in range(nz):
+                iinj[ng + k] = zip_injection(sc[nz + k], zsi[k] * zscale[k], zsp[k] * zscale[k], vmin)
+            step = _zip_update(z, iinj, sc, ng, nz, nw, m)
+            if step < _SOLVE_TOL or (it > 0 and step < _CHORD_RHO * prev
+                                     and step * step < _SOLVE_TOL * (prev - step)):
+                done = True
+                break
+            if it > 0 and step >= _CHORD_RHO * prev:
+                break
+            prev = step
+    if not done:
+        for _ in range(20):
+            for k in range(nz):
+                ik, j11, j12, j21, j22 = zip_injection_jacobian(sc[nz + k], zsi[k] * zscale[k], zsp[k] * zscale[k],
+                                                                vmin)
+                iinj[ng + k] = ik
+                nw[2 * k, m + 1], nw[2 * k, m + 2], nw[2 * k + 1, m + 1], nw[2 * k + 1, m + 2] = j11, j12, j21, j22
+            for k in range(nz):
+                for b in range(nz):
+                    zr, zi = z[ng + k, ng + b].real, z[ng + k, ng + b].imag
+                    a11, a12 = nw[2 * b, m + 1], nw[2 * b, m + 2]
+                    a21, a22 = nw[2 * b + 1, m + 1], nw[2 * b + 1, m + 2]
+                    d = 1.0 if k == b else 0.0
+                    nw[2 * k, 2 * b] = d - (zr * a11 - zi * a21)
+                    nw[2 * k, 2 * b + 1] = -(zr * a12 - zi * a22)
+                    nw[2 * k + 1, 2 * b] = -(zi * a11 + zr * a21)
+                    nw[2 * k + 1, 2 * b + 1] = d - (zi * a12 + zr * a22)
+            _invert(nw, m, m + 3)
+            nw[m, 0] = 1.0
+            if _zip_update(z, iinj, sc, ng, nz, nw, m) < _NEWTON_STEP_TOL:
+                break
     for k in range(nz):
-        iinj[ng + k], _, _, _, _ = zip_injection_jacobian(vz[k], zsi[k] * zscale[k], zsp[k] * zscale[k], vmin)
-    for a in range(n):
+        iinj[ng + k] = zip_injection(sc[nz + k], zsi[k] * zscale[k], zsp[k] * zscale[k], vmin)
+    for a in range(ng):
         acc = vc[a]
-        for b in range(n):
+        for b in range(ng + nz):
             acc += z[a, b] * iinj[b]
         v[a] = acc
 
 
 @jit(inline="always")
-def _gauss_solve(a, m):
-    """Solve ``a[:, :m] x = a[:, m]`` in place (partial pivoting); ``x`` is left in ``a[:, m]``."""
+def _zip_update(z, iinj, sc, ng, nz, nw, m):
+    """One update ``v_z += -J^-1 (v_z - base - Z_zz i_z(v_z))`` with the inverse kept in ``nw``
+    (columns ``m + 3 ...``); the residual goes through column ``m``. Returns the update's largest
+    real or imaginary component (pu)."""
+    for k in range(nz):
+        f = sc[nz + k] - sc[k]
+        for b in range(nz):
+            f -= z[ng + k, ng + b] * iinj[ng + b]
+        nw[2 * k, m] = -f.real
+        nw[2 * k + 1, m] = -f.imag
+    step = 0.0
+    o = m + 3
+    for k in range(nz):
+        dr = 0.0
+        di = 0.0
+        for c in range(m):
+            dr += nw[2 * k, o + c] * nw[c, m]
+            di += nw[2 * k + 1, o + c] * nw[c, m]
+        sc[nz + k] += complex(dr, di)
+        step = max(step, abs(dr), abs(di))
+    return step
+
+
+@jit(inline="always")
+def _invert(a, m, o):
+    """Inverse of ``a[:m, :m]`` into ``a[:m, o:o + m]`` (Gauss-Jordan, partial pivoting; the
+    left block is destroyed)."""
+    for r in range(m):
+        for c in range(m):
+            a[r, o + c] = 1.0 if r == c else 0.0
     for c in range(m):
         p = c
         for r in range(c + 1, m):
             if abs(a[r, c]) > abs(a[p, c]):
                 p = r
         if p != c:
-            for k in range(c, m + 1):
+            for k in range(m):
                 a[c, k], a[p, k] = a[p, k], a[c, k]
-        piv = a[c, c]
-        for r in range(c + 1, m):
-            f = a[r, c] / piv
-            if f != 0.0:
-                for k in range(c, m + 1):
-                    a[r, k] -= f * a[c, k]
-    for c in range(m - 1, -1, -1):
-        acc = a[c, m]
-        for k in range(c + 1, m):
-            acc -= a[c, k] * a[k, m]
-        a[c, m] = acc / a[c, c]
+                a[c, o + k], a[p, o + k] = a[p, o + k], a[c, o + k]
+        inv = 1.0 / a[c, c]
+        for k in range(m):
+            a[c, k] *= inv
+            a[c, o + k] *= inv
+        for r in range(m):
+            if r != c:
+                f = a[r, c]
+                if f != 0.0:
+                    for k in range(m):
+                        a[r, k] -= f * a[c, k]
+                        a[r, o + k] -= f * a[c, o + k]
 
 
 @jit
-def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, out):
+def zip_scratch(ng, ninj, nz):
+    """Scratch for :func:`_evaluate` of a case with ``ng`` machines, ``ninj = ng + nz`` network
+    injections and ``nz`` ZIP buses: ``(iinj, v, nw)``.
+
+    ``iinj``, ``v``: complex, ``ninj`` network entries, then ``ng`` slots (machine EMFs and
+    frame rotations) and, in ``v``, ``2 nz`` more (the ZIP solution's base and load voltages).
+    ``nw``: float ``(2 nz + 1, 4 nz + 3)``: the ZIP Jacobian (``m = 2 nz`` columns), the
+    right-hand side, the 2x2 load derivatives, and the Jacobian's inverse; ``nw[m, 0]`` is 1
+    while the inverse is valid.
+    """
+    iinj = np.zeros(ninj + ng, dtype=np.complex128)
+    v = np.zeros(ninj + ng + 2 * nz, dtype=np.complex128)
+    nw = np.zeros((2 * nz + 1, 4 * nz + 3))
+    return iinj, v, nw
+
+
+@jit
+def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out):
     """State derivatives ``dx`` of one scenario. ``out[g] = (vt, pe, omega, qe)`` for recording.
 
-    ``v`` and ``iinj`` hold ``ng + nz`` network entries followed by ``ng`` scratch slots
-    (machine EMFs and frame rotations).
+    ``iinj``, ``v``, ``nw``: scratch from :func:`zip_scratch` (``iinj`` carries the load
+    currents from one evaluation to the next as the ZIP solution's start, ``nw`` the kept
+    Jacobian factors).
     """
     ng = x.shape[0]
     nz = zsi.shape[0]
     emf = v[ng + nz:]
     rots = iinj[ng + nz:]
     for g in range(ng):
-        if mp[g, L.M_KIND] == L.MACH_SOFC:
+        kind = mp[g, L.M_KIND]
+        if kind == L.MACH_SOFC:
             e, rot = sofc.internal_emf(x, g, mp)
+        elif kind == L.MACH_MOTOR3:
+            e, rot = motor3.internal_emf(x, g, mp)
         else:
             e, rot = genrou.internal_emf(x, g, mp)
         emf[g] = e
         rots[g] = rot
         iinj[g] = e * complex(mp[g, L.M_YNR], mp[g, L.M_YNI]) if gon[g] > 0.0 else 0.0
     if nz > 0:
-        _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin)
+        _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin, nw)
     else:
         for a in range(ng):
             acc = vc[a]
@@ -155,7 +223,7 @@ def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v
         idq = ig * rot
         id_, iq = idq.real, idq.imag
         te = (vdq.imag + ra * iq) * iq + (vdq.real + ra * id_) * id_
-        vt = abs(vg)
+        vt = math.sqrt(vg.real * vg.real + vg.imag * vg.imag)
         sg = vg * ig.conjugate()
         pe = sg.real
         omega = x[g, L.X_OMEGA]
@@ -214,7 +282,7 @@ def _clamp(x, ep, gp):
 
 
 @jit
-def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, out):
+def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, nw, out):
     """One RK4 step of length ``h`` in place, ``w[0]`` already holding ``f(x)``.
 
     ``w`` is (6, ng, NSTATE) scratch. Every LFPI integrator state takes the exponential
@@ -236,7 +304,7 @@ def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, o
             sc[g, 5] = k1[g, xi_k] + lam * x[g, xi_k]                       # N(u)
             xt[g, xi_k] = math.sqrt(e1) * x[g, xi_k] + q * sc[g, 5]        # a
             sc[g, 6] = xt[g, xi_k]
-    _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k2, iinj, v, out)
+    _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k2, iinj, v, nw, out)
     for g in range(ng):
         for k in range(ns):
             xt[g, k] = x[g, k] + hh * k2[g, k]
@@ -244,14 +312,14 @@ def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, o
             sc[g, 7] = k2[g, xi_k] + gp[g, L.G_PI_KW] * sc[g, 6]            # N(a)
             xt[g, xi_k] = math.sqrt(sc[g, 0]) * x[g, xi_k] + sc[g, 1] * sc[g, 7]    # b
             sc[g, 8] = xt[g, xi_k]
-    _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k3, iinj, v, out)
+    _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k3, iinj, v, nw, out)
     for g in range(ng):
         for k in range(ns):
             xt[g, k] = x[g, k] + h * k3[g, k]
         if gp[g, L.G_PI_ON] > 0.0:
             sc[g, 9] = k3[g, xi_k] + gp[g, L.G_PI_KW] * sc[g, 8]            # N(b)
             xt[g, xi_k] = math.sqrt(sc[g, 0]) * sc[g, 6] + sc[g, 1] * (2.0 * sc[g, 9] - sc[g, 5])   # c
-    _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k4, iinj, v, out)
+    _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k4, iinj, v, nw, out)
     h6 = h / 6.0
     for g in range(ng):
         xi_new = 0.0
@@ -298,17 +366,18 @@ def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_
 @jit
 def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
              zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
-             rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status):
+             rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, iinj, v, nw):
     """Integrate one scenario over ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
 
     The first RK4 stage of each step is the evaluation at the step's start; records at a
     step boundary reuse it, and only the final record needs an evaluation of its own.
+    ``iinj``, ``v``, ``nw``: the scenario's network scratch (:func:`zip_scratch`), kept by the
+    caller from one call to the next so that the ZIP solution starts from the last one.
     """
     ng = x.shape[0]
     w = np.empty((6, ng, x.shape[1]))      # NSTATE >= 10: w[5] holds the ETD scratch
     ninj = zpool.shape[1]
-    iinj = np.zeros(ninj + ng, dtype=np.complex128)
-    v = np.zeros(ninj + ng, dtype=np.complex128)
+    nz = zsi.shape[0]
     out = np.zeros((ng, 4))
     om0 = np.empty(ng)
     p = 0
@@ -321,6 +390,7 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
         while p < nsw and sw_t[p] <= t + _EPS_T:
             cur = sw_s[p]
             p += 1
+            nw[2 * nz, 0] = 0.0
         due = k > 0 and k % rec_every == 0 and r < nrec
         if st != ST_OK:
             if due:
@@ -333,7 +403,7 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
                 r += 1
             continue
         _evaluate(x, mp, ep, pp, gp, zpool[cur], vcpool[cur], gonpool[cur], zsi, zsp, zspool[cur], vmin,
-                  w[0], iinj, v, out)
+                  w[0], iinj, v, nw, out)
         if due:
             _record(r, x, zopool[cur], vcopool[cur], iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)
             r += 1
@@ -345,14 +415,15 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
             om0[g] = x[g, L.X_OMEGA]
         while p < nsw and sw_t[p] < t_end - _EPS_T:
             _rk4(x, sw_t[p] - ta, mp, ep, pp, gp, zpool[cur], vcpool[cur], gonpool[cur], zsi, zsp,
-                 zspool[cur], vmin, w, iinj, v, out)
+                 zspool[cur], vmin, w, iinj, v, nw, out)
             ta = sw_t[p]
             cur = sw_s[p]
             p += 1
+            nw[2 * nz, 0] = 0.0          # the network changed: the kept ZIP factors are stale
             _evaluate(x, mp, ep, pp, gp, zpool[cur], vcpool[cur], gonpool[cur], zsi, zsp, zspool[cur], vmin,
-                      w[0], iinj, v, out)
+                      w[0], iinj, v, nw, out)
         _rk4(x, t_end - ta, mp, ep, pp, gp, zpool[cur], vcpool[cur], gonpool[cur], zsi, zsp,
-             zspool[cur], vmin, w, iinj, v, out)
+             zspool[cur], vmin, w, iinj, v, nw, out)
         for g in range(ng):
             d0 = om0[g] - 1.0
             d1 = x[g, L.X_OMEGA] - 1.0
@@ -366,14 +437,18 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
 @jit(parallel=True)
 def run_batch(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
               zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
-              rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop):
-    """Advance every scenario ``b`` of the batch by ``nsteps`` steps of ``h`` from ``step0*h``."""
+              rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop, sc_i, sc_v, sc_n):
+    """Advance every scenario ``b`` of the batch by ``nsteps`` steps of ``h`` from ``step0*h``.
+
+    ``sc_i``, ``sc_v``, ``sc_n``: per-scenario network scratch, ``(B, ...)`` stacks of
+    :func:`zip_scratch`'s arrays.
+    """
     nbatch = x.shape[0]
     for b in nb.prange(nbatch):
         c, s, ts = _run_one(x[b], step0, h, nsteps, rec_every, mp[b], ep[b], pp[b], gp[b], cur[b],
                             sw_t[b], sw_s[b], nsw[b], zpool, vcpool, zopool, vcopool, gonpool, zspool,
                             zsi, zsp, vmin, omega_limit, rec_delta[b], rec_omega[b], rec_vt[b], rec_pe[b], rec_qe[b],
-                            rec_vbus[b], jacc[b], status[b])
+                            rec_vbus[b], jacc[b], status[b], sc_i[b], sc_v[b], sc_n[b])
         cur[b] = c
         if status[b] == ST_OK and s != ST_OK:
             t_stop[b] = ts
@@ -384,11 +459,9 @@ def run_batch(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, n
 def derivatives_at(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin):
     """State derivatives of one scenario (for checks of the initialisation)."""
     dx = np.zeros_like(x)
-    ninj = z.shape[0]
-    iinj = np.zeros(ninj + x.shape[0], dtype=np.complex128)
-    v = np.zeros(ninj + x.shape[0], dtype=np.complex128)
+    iinj, v, nw = zip_scratch(x.shape[0], z.shape[0], zsi.shape[0])
     out = np.zeros((x.shape[0], 4))
-    _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, out)
+    _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out)
     return dx
 
 
@@ -398,8 +471,7 @@ def record_point(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, zo, vco,
     """Record row 0 of the given arrays for one scenario at its present state."""
     ng = x.shape[0]
     dx = np.empty_like(x)
-    iinj = np.zeros(z.shape[0] + ng, dtype=np.complex128)
-    v = np.zeros(z.shape[0] + ng, dtype=np.complex128)
+    iinj, v, nw = zip_scratch(ng, z.shape[0], zsi.shape[0])
     out = np.zeros((ng, 4))
-    _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, out)
+    _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out)
     _record(0, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)

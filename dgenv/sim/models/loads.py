@@ -16,6 +16,8 @@ distribution feeders and the dissertation's (SPEC 1.1). A PQ record may carry it
 (``p2p`` ... ``q2z``), e.g. a constant-power load behind converters (``p2p = q2q = 1``).
 """
 
+import math
+
 import numpy as np
 
 from ..jit import jit
@@ -83,14 +85,16 @@ def zip_injection(v, s_i, s_p, vmin):
     """Current injected into the network by the current and power shares of a load.
 
     ``v``: bus voltage phasor (pu); ``s_i = (p0*p2i + j q0*q2i) / V0`` and ``s_p = p0*p2p + j
-    q0*q2p`` (pu). Returns the injected current (negative of the consumed current).
+    q0*q2p`` (pu). Returns the injected current (negative of the consumed current):
+    ``-v (conj(s_i) / |v| + conj(s_p) / |v|^2)``, written without complex division.
     """
-    vm = abs(v)
-    if vm < vmin:
+    m2 = v.real * v.real + v.imag * v.imag
+    if m2 < vmin * vmin:
         # Below vmin both shares are constant impedances equal to their value at vmin.
-        y = np.conj(s_i) / vmin + np.conj(s_p) / (vmin * vmin)
+        y = s_i.conjugate() / vmin + s_p.conjugate() / (vmin * vmin)
         return -y * v
-    return -(np.conj(s_i) * v / vm + np.conj(s_p / v))
+    r = 1.0 / m2
+    return -v * (s_i.conjugate() * math.sqrt(r) + s_p.conjugate() * r)
 
 
 @jit(inline="always")
@@ -103,17 +107,17 @@ def zip_injection_jacobian(v, s_i, s_p, vmin):
     constant-power share follows ``conj(dv)`` (``di = conj(s_p)/conj(v)**2 * conj(dv)``), and
     below ``vmin`` both are the constant admittance ``-y``.
     """
-    vm = abs(v)
-    if vm < vmin:
-        y = np.conj(s_i) / vmin + np.conj(s_p) / (vmin * vmin)
+    m2 = v.real * v.real + v.imag * v.imag
+    if m2 < vmin * vmin:
+        y = s_i.conjugate() / vmin + s_p.conjugate() / (vmin * vmin)
         return -y * v, -y.real, y.imag, -y.imag, -y.real
-    ic = -np.conj(s_i) * v / vm
-    ip = -np.conj(s_p / v)
+    r = 1.0 / m2
+    ic = -s_i.conjugate() * v * math.sqrt(r)
+    ip = -s_p.conjugate() * v * r
     b = 1j * ic
-    m2 = vm * vm
-    a = np.conj(s_p) / (np.conj(v) * np.conj(v))
-    j11 = -b.real * v.imag / m2 + a.real
-    j12 = b.real * v.real / m2 + a.imag
-    j21 = -b.imag * v.imag / m2 + a.imag
-    j22 = b.imag * v.real / m2 - a.real
+    a = s_p.conjugate() * (v * v) * (r * r)          # conj(s_p) / conj(v)^2
+    j11 = -b.real * v.imag * r + a.real
+    j12 = b.real * v.real * r + a.imag
+    j21 = -b.imag * v.imag * r + a.imag
+    j22 = b.imag * v.real * r - a.real
     return ic + ip, j11, j12, j21, j22

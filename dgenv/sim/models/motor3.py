@@ -131,6 +131,15 @@ def init_states(row: np.ndarray, rec: dict, v: complex, p0: float, name: str):
 
 
 @jit(inline="always")
+def internal_emf(x, g, mp):
+    """EMF behind the transient impedance in the network frame, and the rotation to the motor's
+    d-q frame: ``(e1q - j*e1d, j)`` (the motor frame is the network frame turned by 90 degrees,
+    ``vd + j*vq = j*V``; :func:`dgenv.sim.models.genrou.internal_emf` at ``delta = 0`` with
+    ``gd1 = gq1 = 1``, without its trigonometry)."""
+    return complex(x[g, L.X_E1Q], -x[g, L.X_E1D]), 1j
+
+
+@jit(inline="always")
 def derivatives(x, dx, g, mp, id_gen, iq_gen):
     """Motor state derivatives from the injected (generator-convention) d-q currents."""
     id_ = -id_gen
