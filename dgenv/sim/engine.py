@@ -28,6 +28,7 @@ against 2.6 degrees for ANDES at its default 33 ms step (``dgenv bench``).
 
 from __future__ import annotations
 
+import bisect
 from typing import Iterable
 
 import numpy as np
@@ -172,6 +173,7 @@ class Simulator:
                              np.zeros((batch, 2 * nz + 1, 4 * nz + 3)))
         self._pool_index = {}
         self._pool = []
+        self._pool_store = None        # the pool's arrays, stacked with spare rows (see _pool_id)
         self._pool_conds = []          # condition of each pool entry
         self._trans = {}               # (pool id, action) -> pool id after the action
         self._validated = set()        # (pool id, action sequence) pairs add_events has checked
@@ -229,19 +231,26 @@ class Simulator:
     def _queue(self, acts: list, scenarios) -> None:
         """Add time-sorted ``(t, action)`` pairs to the pending lists of ``scenarios``, after
         checking (once per starting condition and sequence) that every action applies."""
-        key = (self._cond_k[0], tuple(a for _, a in acts))
+        if not acts:
+            return
+        key = (self._cond_k[0], tuple([a for _, a in acts]))
         if key not in self._validated:           # validates ids before anything is written
             probe = key[0]
             for action in key[1]:
                 probe = self._transition(probe, action)
             self._validated.add(key)
-        pending = self._pending
+        pending = self._pending                  # one list object per scenario: extended in place
+        t_first = acts[0][0]
+        single = acts[0] if len(acts) == 1 else None
         for b in self._scenario_list(scenarios):
             pend = pending[b]
-            if not pend or not acts or pend[-1][0] <= acts[0][0]:
-                pending[b] = pend + acts
+            if not pend or pend[-1][0] <= t_first:
+                pend.extend(acts)
+            elif single is not None:
+                bisect.insort(pend, single, key=_time_of)     # after any action at the same time
             else:
-                pending[b] = sorted(pend + acts, key=_time_of)
+                pend.extend(acts)
+                pend.sort(key=_time_of)                       # stable: earlier-queued first at ties
 
     def set_param(self, model: str, idx, field: str, values, scenarios=None) -> None:
         """Set a controller parameter (``IEEEST.KS``, ``LFPI.kp``, ``SEXS.K`` ...) per scenario."""
@@ -385,9 +394,20 @@ class Simulator:
         k = self._pool_index.get(cond)
         if k is None:
             k = len(self._pool)
-            self._pool.append(self.system.reduce(cond))
+            entry = self.system.reduce(cond)
+            self._pool.append(entry)
             self._pool_conds.append(cond)
             self._pool_index[cond] = k
+            store = self._pool_store
+            if store is None or k >= store[0].shape[0]:      # grow by doubling: O(1) per new entry
+                cap = max(8, 2 * k)
+                grown = tuple(np.zeros((cap,) + np.shape(a), dtype=np.asarray(a).dtype) for a in entry)
+                if store is not None:
+                    for new_arr, old_arr in zip(grown, store):
+                        new_arr[:k] = old_arr[:k]
+                store = self._pool_store = grown
+            for arr, a in zip(store, entry):
+                arr[k] = a
             self._stacked = None
         return k
 
@@ -401,34 +421,56 @@ class Simulator:
 
     def _stack(self):
         if self._stacked is None:
-            self._stacked = tuple(np.ascontiguousarray(np.stack([p[i] for p in self._pool])) for i in range(6))
+            n = len(self._pool)
+            self._stacked = tuple(arr[:n] for arr in self._pool_store)
         return self._stacked
 
     # ---------------- integration ----------------
-    def _schedule(self, b: int, t1: float):
-        """Take scenario ``b``'s pending actions up to ``t1`` s: their times and pool states."""
-        pend = self._pending[b]             # sorted by time
+    def _schedule(self, t1: float):
+        """Take every scenario's pending actions up to ``t1`` s: the switching arrays
+        ``(sw_t, sw_s, nsw)`` of the kernel (times and pool states, per scenario)."""
         lim = t1 + 1e-9
-        n = 0
-        for t, _ in pend:
-            if t > lim:
-                break
-            n += 1
-        ts, ss = [], []
-        k = self._cond_k[b]
-        trans = self._trans
-        for t, action in pend[:n]:
-            k2 = trans.get((k, action))
-            k = k2 if k2 is not None else self._transition(k, action)
-            if ts and abs(ts[-1] - t) < 1e-12:
-                ss[-1] = k
-            else:
-                ts.append(t)
-                ss.append(k)
-        self._pending[b] = pend[n:]
-        self._cond_k[b] = k
-        self._cond[b] = self._pool_conds[k]
-        return ts, ss
+        pending, cond_k, trans = self._pending, self._cond_k, self._trans
+        rows, cols, times, states, who, count = [], [], [], [], [], []
+        for b, pend in enumerate(pending):
+            if not pend or pend[0][0] > lim:          # pending lists are sorted by time
+                continue
+            k = cond_k[b]
+            n = c = 0
+            last = -np.inf
+            for t, action in pend:
+                if t > lim:
+                    break
+                n += 1
+                k2 = trans.get((k, action))
+                k = k2 if k2 is not None else self._transition(k, action)
+                if t - last < 1e-12:                  # simultaneous actions: one switching instant
+                    states[-1] = k
+                else:
+                    rows.append(b)
+                    cols.append(c)
+                    times.append(t)
+                    states.append(k)
+                    c += 1
+                    last = t
+            pending[b] = pend[n:] if n < len(pend) else []
+            who.append(b)
+            count.append(c)
+            cond_k[b] = k
+            self._cond[b] = self._pool_conds[k]
+        if not rows:                                  # no switching: the kernel only reads these
+            if self._no_switch is None:
+                self._no_switch = (np.full((self.batch, 1), np.inf), np.zeros((self.batch, 1), dtype=np.int64),
+                                   np.zeros(self.batch, dtype=np.int64))
+            return self._no_switch
+        width = max(cols) + 1
+        sw_t = np.full((self.batch, width), np.inf)
+        sw_s = np.zeros((self.batch, width), dtype=np.int64)
+        sw_t[rows, cols] = times
+        sw_s[rows, cols] = states
+        nsw = np.zeros(self.batch, dtype=np.int64)
+        nsw[who] = count
+        return sw_t, sw_s, nsw
 
     def advance(self, duration: float, keep: bool = True) -> Trajectory:
         """Integrate every scenario by ``duration`` s (a multiple of ``dt``); return the records.
@@ -442,22 +484,7 @@ class Simulator:
             raise ValueError(f"advance: duration {duration} s must be a positive multiple of dt = {self.dt} s")
         step0 = self._step
         t1 = (step0 + nsteps) * self.dt
-        due = t1 + 1e-9                         # pending lists are sorted by time
-        sched = {b: self._schedule(b, t1) for b, pend in enumerate(self._pending) if pend and pend[0][0] <= due}
-        if sched:
-            kmax = max(len(ts) for ts, _ in sched.values())
-            sw_t = np.full((self.batch, max(1, kmax)), np.inf)
-            sw_s = np.zeros((self.batch, max(1, kmax)), dtype=np.int64)
-            nsw = np.zeros(self.batch, dtype=np.int64)
-            for b, (ts, ss) in sched.items():
-                nsw[b] = len(ts)
-                sw_t[b, :nsw[b]] = ts
-                sw_s[b, :nsw[b]] = ss
-        else:                                   # no switching: the kernel only reads these
-            if self._no_switch is None:
-                self._no_switch = (np.full((self.batch, 1), np.inf), np.zeros((self.batch, 1), dtype=np.int64),
-                                   np.zeros(self.batch, dtype=np.int64))
-            sw_t, sw_s, nsw = self._no_switch
+        sw_t, sw_s, nsw = self._schedule(t1)
         zp, vcp, zop, vcop, gonp, zsp = self._stack()
         nrec = nsteps // self.record_every if self.record != "none" else 0
         ng, nb_ = self.system.ng, self.system.net.nb

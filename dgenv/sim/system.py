@@ -51,6 +51,7 @@ class DynamicSystem:
     def __init__(self, case):
         self.case = case
         self.net = net = Network(case)
+        self._topologies = {}          # line status -> (Ybus, bus component labels), see _topology
         self.pf = solve_power_flow(case, net)
         self.mva = case.mva
         machines = [(m, r) for m in _MACHINES for r in case.records(m)]
@@ -276,13 +277,27 @@ class DynamicSystem:
             return Condition(cond.line_on, cond.faults, cond.load_scale, tuple(on))
         raise ValueError(f"unknown event action {kind!r}")
 
+    _TOPOLOGY_CACHE = 256      # topologies kept by _topology (a study uses a handful)
+
+    def _topology(self, line_on: tuple):
+        """``(Ybus of the lines, component label of each bus)`` for a line status, memoised:
+        conditions that differ only in faults, loads or machine connection share them."""
+        cache = self._topologies
+        hit = cache.get(line_on)
+        if hit is None:
+            if len(cache) >= self._TOPOLOGY_CACHE:
+                cache.clear()
+            on = np.array(line_on, dtype=bool)
+            hit = cache[line_on] = (self.net.ybus(on), self.net.components(on))
+        return hit
+
     def reduce(self, cond: Condition):
         """``(Zred, Vc, Zout, Vcout, gen_on, zip_scale)`` of a condition."""
         net = self.net
-        line_on = np.array(cond.line_on, dtype=bool)
         gen_on = np.array(cond.gen_on, dtype=bool)
         scale = np.array(cond.load_scale)
-        y = net.ybus(line_on)
+        y_lines, labels = self._topology(cond.line_on)
+        y = y_lines.copy()
         y[np.diag_indices(net.nb)] += self.y_load * scale
         y_norton = self.mach[:, L.M_YNR] + 1j * self.mach[:, L.M_YNI]     # as the kernel uses it
         np.add.at(y, (self.gen_bus[gen_on], self.gen_bus[gen_on]), y_norton[gen_on])
@@ -292,7 +307,6 @@ class DynamicSystem:
                 zero[i] = True
             elif np.isfinite(r) and np.isfinite(x):
                 y[i, i] += 1.0 / complex(r, x)
-        labels = net.components(line_on)
         live = set(labels[self.infinite_bus].tolist()) | set(labels[self.gen_bus[gen_on]].tolist())
         zero |= ~np.isin(labels, list(live))
         known = np.zeros(net.nb, dtype=bool)
