@@ -36,7 +36,7 @@ import numpy as np
 from . import layout as L
 from .jit import jit
 from .kernel import (ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, _run_one, derivatives_at, record_point,
-                     run_batch)
+                     run_batch, skip_stopped, work_arrays)
 from .system import DynamicSystem
 from .trajectory import Trajectory
 
@@ -56,21 +56,24 @@ def _time_of(timed_action):
 @jit
 def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
                zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
-               rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop, sc_i, sc_v, sc_n):
+               rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop,
+               sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
     """``kernel.run_batch`` in the calling thread, one scenario after the other.
 
     Same arguments and results; no thread pool is woken, which is faster for small batches and
     on a machine whose other cores are busy (``Simulator(parallel=False)``).
     """
     for b in range(x.shape[0]):
+        if skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
+            continue
         c, s, ts = _run_one(x[b], step0, h, nsteps, rec_every, mp[b], ep[b], pp[b], gp[b], cur[b],
                             sw_t[b], sw_s[b], nsw[b], zpool, vcpool, zopool, vcopool, gonpool, zspool,
                             zsi, zsp, vmin, omega_limit, rec_delta[b], rec_omega[b], rec_vt[b], rec_pe[b], rec_qe[b],
-                            rec_vbus[b], jacc[b], status[b], sc_i[b], sc_v[b], sc_n[b])
+                            rec_vbus[b], jacc[b], sc_i[b], sc_v[b], sc_n[b], sc_w[b], sc_o[b], sc_m[b])
         cur[b] = c
-        if status[b] == ST_OK and s != ST_OK:
+        if s != ST_OK:
+            status[b] = s
             t_stop[b] = ts
-        status[b] = s
 
 
 def _fastest_rate(system) -> float:
@@ -165,12 +168,7 @@ class Simulator:
         self.status = np.zeros(batch, dtype=np.int64)
         self.t_stop = np.full(batch, np.nan)
         self.j_speed = np.zeros((batch, sys_.ng))
-        # network scratch per scenario, kept between advance calls (kernel.zip_scratch)
-        nz = sys_.zip_si.shape[0]
-        ninj = sys_.ng + nz
-        self._net_scratch = (np.zeros((batch, ninj + sys_.ng), dtype=np.complex128),
-                             np.zeros((batch, ninj + sys_.ng + 2 * nz), dtype=np.complex128),
-                             np.zeros((batch, 2 * nz + 1, 4 * nz + 3)))
+        self._work = work_arrays(batch, sys_.ng, sys_.zip_si.shape[0])    # kept between advance calls
         self._pool_index = {}
         self._pool = []
         self._pool_store = None        # the pool's arrays, stacked with spare rows (see _pool_id)
@@ -365,8 +363,8 @@ class Simulator:
         self.status[b] = ST_OK
         self.t_stop[b] = np.nan
         self.j_speed[b] = 0.0
-        self._net_scratch[0][b] = 0.0        # the ZIP solution starts afresh: same episode, same bits
-        self._net_scratch[2][b] = 0.0
+        self._work[0][b] = 0.0        # the ZIP solution starts afresh: same episode, same bits
+        self._work[2][b] = 0.0
         c0 = self._cond0
         k0 = self._pool_id(c0)
         for i in b.tolist():
@@ -496,7 +494,7 @@ class Simulator:
                   self._cur, sw_t, sw_s, nsw, zp, vcp, zop, vcop, gonp, zsp,
                   sys_.zip_si, sys_.zip_sp, sys_.zip_vmin,
                   self.omega_limit, rd, ro, rv, rp, rq, rb, self.j_speed, self.status, self.t_stop,
-                  *self._net_scratch)
+                  *self._work)
         self._step = step0 + nsteps
         times = (step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt
         chunk = Trajectory(sys_, times, rd, ro, rv, rp, rq, rb if self.record == "all" else None)

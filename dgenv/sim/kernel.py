@@ -56,22 +56,22 @@ def _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin, nw):
     network changes (an event); the Newton phase then rebuilds it.
     """
     m = 2 * nz
-    sc = v[ng + nz + ng:]
+    o = ng + nz + ng                 # v[o:o + nz]: base (linear part of v_z); v[o + nz:o + 2 nz]: v_z
     for k in range(nz):
         acc = vc[ng + k]
         for b in range(ng):
             acc += z[ng + k, b] * iinj[b]
-        sc[k] = acc                                       # base: linear part of v_z
+        v[o + k] = acc
         for b in range(nz):
             acc += z[ng + k, ng + b] * iinj[ng + b]
-        sc[nz + k] = acc                                  # v_z, first guess
+        v[o + nz + k] = acc                              # v_z, first guess
     done = False
     if nw[m, 0] > 0.0:
         prev = 0.0
         for it in range(_CHORD_MAX):
             for k in range(nz):
-                iinj[ng + k] = zip_injection(sc[nz + k], zsi[k] * zscale[k], zsp[k] * zscale[k], vmin)
-            step = _zip_update(z, iinj, sc, ng, nz, nw, m)
+                iinj[ng + k] = zip_injection(v[o + nz + k], zsi[k] * zscale[k], zsp[k] * zscale[k], vmin)
+            step = _zip_update(z, iinj, v, o, ng, nz, nw, m)
             if step < _SOLVE_TOL or (it > 0 and step < _CHORD_RHO * prev
                                      and step * step < _SOLVE_TOL * (prev - step)):
                 done = True
@@ -82,7 +82,7 @@ def _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin, nw):
     if not done:
         for _ in range(20):
             for k in range(nz):
-                ik, j11, j12, j21, j22 = zip_injection_jacobian(sc[nz + k], zsi[k] * zscale[k], zsp[k] * zscale[k],
+                ik, j11, j12, j21, j22 = zip_injection_jacobian(v[o + nz + k], zsi[k] * zscale[k], zsp[k] * zscale[k],
                                                                 vmin)
                 iinj[ng + k] = ik
                 nw[2 * k, m + 1], nw[2 * k, m + 2], nw[2 * k + 1, m + 1], nw[2 * k + 1, m + 2] = j11, j12, j21, j22
@@ -98,10 +98,10 @@ def _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin, nw):
                     nw[2 * k + 1, 2 * b + 1] = d - (zi * a12 + zr * a22)
             _invert(nw, m, m + 3)
             nw[m, 0] = 1.0
-            if _zip_update(z, iinj, sc, ng, nz, nw, m) < _NEWTON_STEP_TOL:
+            if _zip_update(z, iinj, v, o, ng, nz, nw, m) < _NEWTON_STEP_TOL:
                 break
     for k in range(nz):
-        iinj[ng + k] = zip_injection(sc[nz + k], zsi[k] * zscale[k], zsp[k] * zscale[k], vmin)
+        iinj[ng + k] = zip_injection(v[o + nz + k], zsi[k] * zscale[k], zsp[k] * zscale[k], vmin)
     for a in range(ng):
         acc = vc[a]
         for b in range(ng + nz):
@@ -110,25 +110,26 @@ def _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin, nw):
 
 
 @jit(inline="always")
-def _zip_update(z, iinj, sc, ng, nz, nw, m):
+def _zip_update(z, iinj, v, o, ng, nz, nw, m):
     """One update ``v_z += -J^-1 (v_z - base - Z_zz i_z(v_z))`` with the inverse kept in ``nw``
-    (columns ``m + 3 ...``); the residual goes through column ``m``. Returns the update's largest
-    real or imaginary component (pu)."""
+    (columns ``m + 3 ...``); ``base`` and ``v_z`` are ``v[o:o + nz]`` and ``v[o + nz:o + 2 nz]``,
+    the residual goes through column ``m``. Returns the update's largest real or imaginary
+    component (pu)."""
     for k in range(nz):
-        f = sc[nz + k] - sc[k]
+        f = v[o + nz + k] - v[o + k]
         for b in range(nz):
             f -= z[ng + k, ng + b] * iinj[ng + b]
         nw[2 * k, m] = -f.real
         nw[2 * k + 1, m] = -f.imag
     step = 0.0
-    o = m + 3
+    q = m + 3
     for k in range(nz):
         dr = 0.0
         di = 0.0
         for c in range(m):
-            dr += nw[2 * k, o + c] * nw[c, m]
-            di += nw[2 * k + 1, o + c] * nw[c, m]
-        sc[nz + k] += complex(dr, di)
+            dr += nw[2 * k, q + c] * nw[c, m]
+            di += nw[2 * k + 1, q + c] * nw[c, m]
+        v[o + nz + k] += complex(dr, di)
         step = max(step, abs(dr), abs(di))
     return step
 
@@ -162,6 +163,20 @@ def _invert(a, m, o):
                         a[r, o + k] -= f * a[c, o + k]
 
 
+def work_arrays(batch: int, ng: int, nz: int) -> tuple:
+    """Per-scenario scratch of :func:`run_batch` for a case with ``ng`` machines and ``nz`` ZIP
+    buses: the stacked :func:`zip_scratch` arrays, then ``w``, ``out`` and ``om0`` of
+    :func:`_run_one`. The caller keeps them between calls (the ZIP solution starts from the
+    last one); zero a scenario's ``[0]`` and ``[2]`` rows to start it afresh."""
+    ninj = ng + nz
+    return (np.zeros((batch, ninj + ng), dtype=np.complex128),
+            np.zeros((batch, ninj + ng + 2 * nz), dtype=np.complex128),
+            np.zeros((batch, 2 * nz + 1, 4 * nz + 3)),
+            np.zeros((batch, 6, ng, L.NSTATE)),      # NSTATE >= 10: w[5] holds the ETD scratch
+            np.zeros((batch, ng, 4)),
+            np.zeros((batch, ng)))
+
+
 @jit
 def zip_scratch(ng, ninj, nz):
     """Scratch for :func:`_evaluate` of a case with ``ng`` machines, ``ninj = ng + nz`` network
@@ -189,8 +204,7 @@ def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v
     """
     ng = x.shape[0]
     nz = zsi.shape[0]
-    emf = v[ng + nz:]
-    rots = iinj[ng + nz:]
+    e0 = ng + nz                      # v[e0 + g]: EMF of machine g; iinj[e0 + g]: its frame rotation
     for g in range(ng):
         kind = mp[g, L.M_KIND]
         if kind == L.MACH_SOFC:
@@ -199,8 +213,8 @@ def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v
             e, rot = motor3.internal_emf(x, g, mp)
         else:
             e, rot = genrou.internal_emf(x, g, mp)
-        emf[g] = e
-        rots[g] = rot
+        v[e0 + g] = e
+        iinj[e0 + g] = rot
         iinj[g] = e * complex(mp[g, L.M_YNR], mp[g, L.M_YNI]) if gon[g] > 0.0 else 0.0
     if nz > 0:
         _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin, nw)
@@ -216,9 +230,9 @@ def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v
             vg = v[g]
             ig = iinj[g] - vg * complex(mp[g, L.M_YNR], mp[g, L.M_YNI])
         else:
-            vg = emf[g]
+            vg = v[e0 + g]
             ig = 0.0j
-        rot = rots[g]
+        rot = iinj[e0 + g]
         vdq = vg * rot
         idq = ig * rot
         id_, iq = idq.real, idq.imag
@@ -366,22 +380,20 @@ def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_
 @jit
 def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
              zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
-             rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, iinj, v, nw):
+             rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, iinj, v, nw, w, out, om0):
     """Integrate one scenario over ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
 
     The first RK4 stage of each step is the evaluation at the step's start; records at a
     step boundary reuse it, and only the final record needs an evaluation of its own.
     ``iinj``, ``v``, ``nw``: the scenario's network scratch (:func:`zip_scratch`), kept by the
-    caller from one call to the next so that the ZIP solution starts from the last one.
+    caller from one call to the next so that the ZIP solution starts from the last one;
+    ``w`` (6, ng, NSTATE), ``out`` (ng, 4), ``om0`` (ng): work arrays. The scenario is running
+    at the start; it stops (status != 0, NaN records from then on) when its state diverges.
     """
     ng = x.shape[0]
-    w = np.empty((6, ng, x.shape[1]))      # NSTATE >= 10: w[5] holds the ETD scratch
-    ninj = zpool.shape[1]
     nz = zsi.shape[0]
-    out = np.zeros((ng, 4))
-    om0 = np.empty(ng)
     p = 0
-    st = status
+    st = ST_OK
     nrec = rec_delta.shape[0]
     r = 0
     t_stop = -1.0
@@ -437,22 +449,41 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
 @jit(parallel=True)
 def run_batch(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
               zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
-              rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop, sc_i, sc_v, sc_n):
+              rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop,
+              sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
     """Advance every scenario ``b`` of the batch by ``nsteps`` steps of ``h`` from ``step0*h``.
 
-    ``sc_i``, ``sc_v``, ``sc_n``: per-scenario network scratch, ``(B, ...)`` stacks of
-    :func:`zip_scratch`'s arrays.
+    ``sc_*``: per-scenario scratch, ``(B, ...)`` stacks of :func:`zip_scratch`'s arrays and of
+    :func:`_run_one`'s work arrays (:func:`work_arrays`).
     """
-    nbatch = x.shape[0]
-    for b in nb.prange(nbatch):
+    for b in nb.prange(x.shape[0]):
+        if skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
+            continue
         c, s, ts = _run_one(x[b], step0, h, nsteps, rec_every, mp[b], ep[b], pp[b], gp[b], cur[b],
                             sw_t[b], sw_s[b], nsw[b], zpool, vcpool, zopool, vcopool, gonpool, zspool,
                             zsi, zsp, vmin, omega_limit, rec_delta[b], rec_omega[b], rec_vt[b], rec_pe[b], rec_qe[b],
-                            rec_vbus[b], jacc[b], status[b], sc_i[b], sc_v[b], sc_n[b])
+                            rec_vbus[b], jacc[b], sc_i[b], sc_v[b], sc_n[b], sc_w[b], sc_o[b], sc_m[b])
         cur[b] = c
-        if status[b] == ST_OK and s != ST_OK:
+        if s != ST_OK:
+            status[b] = s
             t_stop[b] = ts
-        status[b] = s
+
+
+@jit(inline="always")
+def skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
+    """For the loops over a batch: whether scenario ``b`` is not running; if so, give it its
+    last switching state and NaN records here, without the cost of a call to :func:`_run_one`."""
+    if status[b] == ST_OK:
+        return False
+    if nsw[b] > 0:
+        cur[b] = sw_s[b, nsw[b] - 1]
+    rec_delta[b] = np.nan
+    rec_omega[b] = np.nan
+    rec_vt[b] = np.nan
+    rec_pe[b] = np.nan
+    rec_qe[b] = np.nan
+    rec_vbus[b] = np.nan
+    return True
 
 
 @jit
