@@ -179,17 +179,6 @@ class EnvConfig:
         self.bounds = bounds
 
 
-class _Shifted:
-    """A scenario's event actions ``[(t, action), ...]`` moved ``t0`` seconds later (an episode
-    that starts at simulator time ``t0``), in the event protocol of ``Simulator.add_events``."""
-
-    def __init__(self, actions: list, t0: float):
-        self._actions, self.t0 = actions, t0
-
-    def actions(self):
-        return [(t + self.t0, a) for t, a in self._actions] if self.t0 else self._actions
-
-
 def _island_rows(system, cond):
     """``(lab, bus_lab, lab_inf)`` rows of one network condition, one entry per machine slot.
 
@@ -429,10 +418,10 @@ class EpisodeCore:
             for scn, group in same.values():
                 known = e.events.get(id(scn))
                 if known is None or known[0] is not scn:
-                    known = e.events[id(scn)] = (scn, [ta for ev in scn.sim_events(e.system.net)
-                                                       for ta in ev.actions()])
+                    known = e.events[id(scn)] = (scn, sorted(((float(t), a) for ev in scn.sim_events(e.system.net)
+                                                              for t, a in ev.actions()), key=lambda ta: ta[0]))
                 if known[1]:
-                    e.sim.add_events([_Shifted(known[1], t0)], scenarios=group)
+                    e.sim.add_actions(known[1], scenarios=group, t0=t0)
             idx = np.array(bs)
             self.win[idx] = e.init[None, :, :, None].transpose(0, 2, 1, 3)
         idx = np.array(slots)

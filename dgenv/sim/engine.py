@@ -226,6 +226,25 @@ class Simulator:
         acts.sort(key=_time_of)
         self._queue(acts, scenarios)
 
+    def add_actions(self, actions: list, scenarios=None, t0: float = 0.0) -> None:
+        """Schedule event actions ``[(t, action), ...]`` (what the events' ``actions()`` give,
+        sorted by time) at times ``t0 + t`` s, for the given scenarios (default: all).
+
+        The fast path for a caller that replays the same event list many times (an environment
+        starting episodes at simulator time ``t0``): no event objects, one pass over the list.
+        """
+        if not actions:
+            return
+        if t0 + actions[0][0] < self.t - 1e-12:
+            raise ValueError(f"add_actions: the first action at t={t0 + actions[0][0]} s is in the past "
+                             f"(now t={self.t} s)")
+        prev = -np.inf
+        for t, _ in actions:
+            if not t >= prev:
+                raise ValueError("add_actions: actions must be sorted by time")
+            prev = t
+        self._queue([(t0 + t, a) for t, a in actions] if t0 else list(actions), scenarios)
+
     def _queue(self, acts: list, scenarios) -> None:
         """Add time-sorted ``(t, action)`` pairs to the pending lists of ``scenarios``, after
         checking (once per starting condition and sequence) that every action applies."""

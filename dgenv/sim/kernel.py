@@ -202,6 +202,20 @@ def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v
     currents from one evaluation to the next as the ZIP solution's start, ``nw`` the kept
     Jacobian factors).
     """
+    _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out, True)
+
+
+@jit
+def _outputs(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, iinj, v, nw, out):
+    """The network solution and ``out`` of :func:`_evaluate` without the state derivatives (a
+    record at the end of a call, whose derivatives the next call evaluates afresh)."""
+    _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, x, iinj, v, nw, out, False)
+
+
+@jit(inline="always")
+def _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out, derivs):
+    """:func:`_evaluate`; with ``derivs`` False only the network solution and ``out`` (``dx``
+    is not touched)."""
     ng = x.shape[0]
     nz = zsi.shape[0]
     e0 = ng + nz                      # v[e0 + g]: EMF of machine g; iinj[e0 + g]: its frame rotation
@@ -245,6 +259,8 @@ def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v
         out[g, 1] = pe
         out[g, 2] = omega
         out[g, 3] = sg.imag
+        if not derivs:
+            continue
         if mp[g, L.M_KIND] == L.MACH_MOTOR3:
             motor3.derivatives(x, dx, g, mp, id_, iq)
             for k in range(L.X_EXC, L.NSTATE):
@@ -384,7 +400,8 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
     """Integrate one scenario over ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
 
     The first RK4 stage of each step is the evaluation at the step's start; records at a
-    step boundary reuse it, and only the final record needs an evaluation of its own.
+    step boundary reuse it, and only the final record needs an evaluation of its own (the
+    network and outputs, without the derivatives).
     ``iinj``, ``v``, ``nw``: the scenario's network scratch (:func:`zip_scratch`), kept by the
     caller from one call to the next so that the ZIP solution starts from the last one;
     ``w`` (6, ng, NSTATE), ``out`` (ng, 4), ``om0`` (ng): work arrays. The scenario is running
@@ -397,12 +414,17 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
     nrec = rec_delta.shape[0]
     r = 0
     t_stop = -1.0
+    # the network in force (views taken once per switching: each view costs a reference count)
+    z, vc, gon, zs, zo, vco = zpool[cur], vcpool[cur], gonpool[cur], zspool[cur], zopool[cur], vcopool[cur]
+    dx0 = w[0]
     for k in range(nsteps + 1):
         t = (step0 + k) * h
-        while p < nsw and sw_t[p] <= t + _EPS_T:
-            cur = sw_s[p]
-            p += 1
-            nw[2 * nz, 0] = 0.0
+        if p < nsw and sw_t[p] <= t + _EPS_T:
+            while p < nsw and sw_t[p] <= t + _EPS_T:
+                cur = sw_s[p]
+                p += 1
+            nw[2 * nz, 0] = 0.0          # the network changed: the kept ZIP inverse is stale
+            z, vc, gon, zs, zo, vco = zpool[cur], vcpool[cur], gonpool[cur], zspool[cur], zopool[cur], vcopool[cur]
         due = k > 0 and k % rec_every == 0 and r < nrec
         if st != ST_OK:
             if due:
@@ -414,33 +436,33 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
                 rec_vbus[r, :] = np.nan
                 r += 1
             continue
-        _evaluate(x, mp, ep, pp, gp, zpool[cur], vcpool[cur], gonpool[cur], zsi, zsp, zspool[cur], vmin,
-                  w[0], iinj, v, nw, out)
-        if due:
-            _record(r, x, zopool[cur], vcopool[cur], iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)
-            r += 1
-        if k == nsteps:
+        if k == nsteps:                  # the last record: outputs only, no derivatives
+            _outputs(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, iinj, v, nw, out)
+            if due:
+                _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)
             break
+        _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, dx0, iinj, v, nw, out)
+        if due:
+            _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)
+            r += 1
         t_end = (step0 + k + 1) * h
         ta = t
         for g in range(ng):
             om0[g] = x[g, L.X_OMEGA]
         while p < nsw and sw_t[p] < t_end - _EPS_T:
-            _rk4(x, sw_t[p] - ta, mp, ep, pp, gp, zpool[cur], vcpool[cur], gonpool[cur], zsi, zsp,
-                 zspool[cur], vmin, w, iinj, v, nw, out)
+            _rk4(x, sw_t[p] - ta, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, w, iinj, v, nw, out)
             ta = sw_t[p]
             cur = sw_s[p]
             p += 1
-            nw[2 * nz, 0] = 0.0          # the network changed: the kept ZIP factors are stale
-            _evaluate(x, mp, ep, pp, gp, zpool[cur], vcpool[cur], gonpool[cur], zsi, zsp, zspool[cur], vmin,
-                      w[0], iinj, v, nw, out)
-        _rk4(x, t_end - ta, mp, ep, pp, gp, zpool[cur], vcpool[cur], gonpool[cur], zsi, zsp,
-             zspool[cur], vmin, w, iinj, v, nw, out)
+            nw[2 * nz, 0] = 0.0
+            z, vc, gon, zs, zo, vco = zpool[cur], vcpool[cur], gonpool[cur], zspool[cur], zopool[cur], vcopool[cur]
+            _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, dx0, iinj, v, nw, out)
+        _rk4(x, t_end - ta, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, w, iinj, v, nw, out)
         for g in range(ng):
             d0 = om0[g] - 1.0
             d1 = x[g, L.X_OMEGA] - 1.0
             jacc[g] += 0.5 * h * (d0 * d0 + d1 * d1)
-        st = _status(x, mp, gonpool[cur], omega_limit)
+        st = _status(x, mp, gon, omega_limit)
         if st != ST_OK:
             t_stop = t_end
     return cur, st, t_stop
