@@ -14,7 +14,12 @@ self-learning loop is visible on a feeder whose DGs ride through without disconn
 
 The disturbance the GCA designs for is its system-wide record of the event (the scenario's
 fault: line, type, clearing), not a local agent's guess; the local classifiers are retrained on
-it when one of them failed to recognise it (:meth:`GlobalControlAgent.retrain`).
+it when one of them failed to recognise it (:meth:`GlobalControlAgent.retrain`, by the GCA's
+:class:`~agents_reference.retraining.ClassifierTrainer`, ``trainer``).
+
+Its swarm is seeded with the settings in force (what each designed DG's local agent applied,
+else the case's own PSS) and with the case's own PSS: both pass the 5 % damping check at the
+operating point, so even a swarm of a dozen particles holds a feasible one (docs/gpso.md).
 """
 
 from __future__ import annotations
@@ -32,16 +37,42 @@ def design_scenario(scenario: Scenario) -> Scenario:
 
 
 class GlobalControlAgent:
-    """The GCA of one case: its database (shared with the local agents), GPSO settings."""
+    """The GCA of one case: its database (shared with the local agents), GPSO settings, and the
+    classifier trainer.
+
+    ``n_particles``, ``max_iter`` (generations, the initial swarm included), ``stall_iter``,
+    ``seed``: its GPSO swarm; ``seeded``: start the swarm from the settings in force and the
+    case's own PSS (True) or draw it whole (False); ``speed_band``: the guided speed band (pu,
+    :func:`dgenv.baselines.controller_db.guided_constraints`); ``learn_unknown``: design for an
+    unrecognised disturbance too; ``trainer``: a
+    :class:`~agents_reference.retraining.ClassifierTrainer` that retrains the local classifiers
+    after an episode (None: no retraining); ``designs``: False for an agent that only retrains
+    (what ``MASPolicy(trainer=...)`` builds when it is given no global agent).
+    """
 
     def __init__(self, case: str, database: ControllerDB, *, db_path=None, n_particles: int = 20,
                  max_iter: int = 10, stall_iter: int = 4, seed: int = 0, learn_unknown: bool = True,
-                 speed_band: float = None):
+                 speed_band: float = None, seeded: bool = True, trainer=None, designs: bool = True):
         self.case, self.db, self.db_path = case, database, db_path
         self.speed_band = speed_band      # guided speed band (pu), controller_db.guided_constraints
         self.swarm = dict(n_particles=n_particles, max_iter=max_iter, stall_iter=stall_iter, seed=seed)
+        self.seeded = bool(seeded)
         self.learn_unknown = learn_unknown
+        self.trainer = trainer
+        self.designs = bool(designs)
         self.history = []
+
+    def retrain(self, scenario: Scenario, reports: dict):
+        """Retrain the local classifiers that missed ``scenario``'s disturbance (the trainer's
+        record, :meth:`~agents_reference.retraining.ClassifierTrainer.retrain`); None without a
+        trainer."""
+        return self.trainer.retrain(scenario, reports) if self.trainer is not None else None
+
+    def end_episode(self, scenario: Scenario, reports: dict, les: dict) -> dict:
+        """What the GCA does between episodes: ``{"learned": the design record of :meth:`learn`
+        (None when ``designs`` is off), "retrained": :meth:`retrain`'s record}``."""
+        learned = self.learn(scenario, reports, les) if self.designs else None
+        return {"learned": learned, "retrained": self.retrain(scenario, reports)}
 
     def needs(self, reports: dict, les: dict) -> tuple:
         """``(agents to design, ges)`` from the local agents' reports and LES flags."""
@@ -83,7 +114,9 @@ class GlobalControlAgent:
         problem = GPSOProblem(scn, [PSSDesign(a, form="3") for a in need], base_settings=base,
                               angle_reference="coi", constraints=guided_constraints(t_clear, self.speed_band),
                               min_damping=DB_MIN_DAMPING)
-        res = design(problem, **self.swarm)
+        X0 = self._seeds(problem, case, need)
+        res = design(problem, **self.swarm, initial=X0)
+        rec["seeds"] = 0 if X0 is None else len(X0)
         rec["J"], rec["J_before"] = res.J, res.baseline["J"]
         use, reason = keep_or_replace(res, res.baseline["J"], "the settings in force")
         rec["stored"], rec["reason"] = use, reason
@@ -103,11 +136,25 @@ class GlobalControlAgent:
             merged.update(gens)
             self.db.put(line, code, merged, res.J if use == "gpso" else res.baseline["J"],
                         {**prov, "scenario": scn.to_dict(), "designed": need, "ges": ges, **self.swarm,
-                         "generations": res.pso["iterations"], "J_before": res.baseline["J"],
-                         "min_damping": DB_MIN_DAMPING})
+                         "seeds": rec["seeds"], "generations": res.pso["iterations"], "J_before": res.baseline["J"],
+                         "min_damping": DB_MIN_DAMPING,
+                         **({"post_disturbance": res.constraints["post_disturbance"]}
+                            if "post_disturbance" in res.constraints else {})})
             if self.db_path:
                 self.db.save(self.db_path)
         else:
             rec["action"] = "GPSO found no feasible setting"
         self.history.append(rec)
         return rec
+
+    def _seeds(self, problem: GPSOProblem, case, need: list):
+        """Initial positions of the design (None when not seeded): the settings in force (the
+        problem's ``base_settings`` for the designed DGs), then the case's own PSS of those DGs
+        where it differs; at most the swarm's size."""
+        if not self.seeded:
+            return None
+        own = {"IEEEST": {_controller_of(case, "IEEEST", a): {f: v for f, v in fields.items() if f != "u"}
+                          for a, fields in own_settings(case, need).items()}}
+        X, _ = problem.seed_positions([None, own])
+        X = X[:self.swarm["n_particles"]]
+        return X if len(X) else None

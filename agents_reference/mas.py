@@ -4,9 +4,9 @@
 and the :class:`~agents_reference.global_agent.GlobalControlAgent`. ``policy(obs, infos)``
 maps the parallel environment's observations to actions, each LCA seeing only its own
 observation; :meth:`MASPolicy.end_episode` hands the LCAs' reports and the LES flags to the GCA,
-which learns between episodes. :func:`mas_env` builds the environment the agents need
-(continuous actions; every terminal-voltage sample at the simulator's step in the observation;
-the LES/GES channels on).
+which learns between episodes (GPSO designs, and the classifier retraining of its trainer).
+:func:`mas_env` builds the environment the agents need (continuous actions; every
+terminal-voltage sample at the simulator's step in the observation; the LES/GES channels on).
 
 Table 4.8's "agent lacks a stored controller" is the scenario's ``missing_controllers``: for
 that episode those DGs read the database without their own entries (:class:`DatabaseView`).
@@ -58,21 +58,39 @@ def mas_env(case: str, scenarios=None, **options):
 
 
 class MASPolicy:
-    """Local agents plus the global agent; call :meth:`reset` at every episode start."""
+    """Local agents plus the global agent; call :meth:`reset` at every episode start.
+
+    ``gca``: the global agent (None: nothing is learned between episodes). ``trainer``: a
+    :class:`~agents_reference.retraining.ClassifierTrainer`, handed to the global agent, which
+    owns the retraining (``GlobalControlAgent(trainer=...)``); without a ``gca`` the policy
+    builds one that only retrains (``designs=False``). ``restore_delay``: s without a violation
+    before the restoration request.
+    """
 
     def __init__(self, env, database: ControllerDB, classifiers: dict, *, config: LCAConfig = LCAConfig(),
                  gca: GlobalControlAgent = None, trainer=None, restore_delay: float = 1.0):
         self.env, self.db, self.cfg = env, database, config
         self.case = env.unwrapped.cfg.case
         self.classifiers = classifiers
+        if trainer is not None:
+            if gca is None:
+                gca = GlobalControlAgent(self.case, database, trainer=trainer, designs=False)
+            elif gca.trainer is None:
+                gca.trainer = trainer
+            elif gca.trainer is not trainer:
+                raise ValueError("trainer: the global agent already has another ClassifierTrainer")
         self.gca = gca
-        self.trainer = trainer            # agents_reference.retraining.ClassifierTrainer, or None
         if not (isinstance(restore_delay, (int, float)) and restore_delay >= 0):
             raise ValueError(f"restore_delay: must be a number of seconds >= 0, got {restore_delay!r}")
         self.restore_delay = float(restore_delay)
         self.lcas = {}
         self.scenario = None
         self._calm_since = None
+
+    @property
+    def trainer(self):
+        """The global agent's :class:`~agents_reference.retraining.ClassifierTrainer` (or None)."""
+        return self.gca.trainer if self.gca is not None else None
 
     def _bounds(self, agent):
         return self.env.unwrapped.cfg.bounds["IEEEST"]
@@ -111,9 +129,9 @@ class MASPolicy:
     def end_episode(self, infos: dict) -> dict:
         reports = {a: lca.report() for a, lca in self.lcas.items()}
         les = {a: bool(infos.get(a, {}).get("les", False)) for a in self.lcas}
-        learned = self.gca.learn(self.scenario, reports, les) if self.gca is not None else None
-        retrained = self.trainer.retrain(self.scenario, reports) if self.trainer is not None else None
-        return {"reports": reports, "les": les, "learned": learned, "retrained": retrained}
+        done = self.gca.end_episode(self.scenario, reports, les) if self.gca is not None \
+            else {"learned": None, "retrained": None}
+        return {"reports": reports, "les": les, **done}
 
 
 def run_episode(env, policy: MASPolicy, scenario, seed: int = 0) -> dict:

@@ -2,6 +2,9 @@
 to include the new disturbance in the local NN. The designed settings and trained networks will
 be passed to LCAs via the information base").
 
+The global agent owns the trainer (``GlobalControlAgent(trainer=...)``, or
+``MASPolicy(trainer=...)``, which hands it to the global agent) and calls it at every episode end
+(:meth:`agents_reference.global_agent.GlobalControlAgent.end_episode`, after its GPSO design).
 After an episode, :meth:`ClassifierTrainer.retrain` takes the local agents whose classifier did
 not name the disturbance the global agent recorded (the scenario's fault: bus, line, fault
 type) and trains their networks again on the reference training grid

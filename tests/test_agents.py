@@ -121,6 +121,29 @@ def test_the_global_agent_retrains_the_classifiers_that_missed_a_disturbance(tmp
     assert all(0.0 <= rec["agents"][a]["accuracy_after"] <= 1.0 for a in missed)
 
 
+def test_the_global_agent_owns_the_classifier_trainer():
+    """``MASPolicy(trainer=...)`` hands the trainer to the global agent (building one that only
+    retrains when none is given); a global agent with another trainer is refused."""
+    from agents_reference import ClassifierTrainer
+
+    s = scn(4, 5, 120, "o")
+    env = mas_env(CASE, scenarios=(s,))
+    db = ControllerDB(CASE)
+    table = {}
+    trainer = ClassifierTrainer(CASE, table)
+    pol = MASPolicy(env, db, table, trainer=trainer)
+    assert pol.trainer is trainer and pol.gca.trainer is trainer and not pol.gca.designs and pol.gca.db is db
+    gca = GlobalControlAgent(CASE, db)
+    pol = MASPolicy(env, db, table, gca=gca, trainer=trainer)
+    assert pol.gca is gca and gca.trainer is trainer and gca.designs
+    with pytest.raises(ValueError, match="trainer"):
+        MASPolicy(env, db, table, gca=gca, trainer=ClassifierTrainer(CASE, table))
+    assert MASPolicy(env, db, table).trainer is None and MASPolicy(env, db, table).gca is None
+    quiet = Scenario(f"{CASE}/test-agents/none", CASE, ())
+    done = GlobalControlAgent(CASE, db, trainer=trainer, designs=False).end_episode(quiet, {}, {})
+    assert done["learned"] is None and done["retrained"]["retrained"] == []
+
+
 def test_the_global_agent_restores_disconnected_microturbines():
     """Disconnected by a hair-trigger protection, the MTs run on in speed mode; the global agent
     requests restoration, and the synchro-check closes their breakers about a minute later."""

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from dgenv.baselines.gpso import (Envelope, GPSOProblem, GuidedConstraints, LFPIDesign, PSSDesign, apply_settings,
-                                  design, load_design)
+                                  design, final_condition, load_design, settings_of)
 from dgenv.cli import main
 from dgenv.metrics import performance_index
-from dgenv.scenarios import Scenario, fault, system_for
+from dgenv.scenarios import Disturbance, Scenario, fault, system_for
 from dgenv.sim.engine import Simulator
 from dgenv.sim.models.ieeest import from_ks_gamma_sigma
 
@@ -92,6 +92,11 @@ def test_design_cli_writes_a_design_and_a_plot(tmp_path):
     assert rc == 0 and png.stat().st_size > 0
     d = json.loads(out.read_text())
     assert d["format"] == "dgenv-design" and len(d["pso"]["history"]) == 3 and d["names"][0] == "MT1.KS"
+    assert "initial" not in d["pso"]
+    assert main(["design", "ieee37_3mt", "--fault", "line=4-5", "--t-clear", "0.22", "--pss", "MT1", "--form", "3",
+                 "--particles", "6", "--iters", "2", "--out", str(out), "--no-progress", "--initial", "in-force"]) == 0
+    d = json.loads(out.read_text())
+    assert d["pso"]["initial"]["x"] == [[1.0, 4.0, 10.0]] and d["J"] <= d["baseline"]["J"] * (1 + 1e-9)
 
 
 # ieee37_2mt's class 30-31 setting of the first database (MT1 Ks 17.9; Ks, gamma, sigma per MT)
@@ -138,6 +143,94 @@ def test_design_with_the_damping_check_returns_a_damped_setting():
     json.dumps(res.to_dict(), allow_nan=False)                      # the design file stays valid JSON
 
 
+# Ks, gamma, sigma of MT1-MT3: damped 5.6 % at the operating point, 4.8 % once line 15-16 is open
+POST_WEAK = [3.9944, 4.2142, 10.3785, 1.9711, 0.2384, 10.1324, 2.8153, 6.7779, 9.1392]
+OWN_3MT = [1.0, 4.0, 10.0] * 3
+
+
+def test_the_damping_check_also_looks_after_a_fault_that_opens_its_line():
+    """A fault at bus 15 cleared by opening 15-16 (MT3 stays on the feeder, the loads beyond
+    16 are lost): the post-disturbance equilibrium is found in the opened network, and a setting
+    damped 5.6 % before the fault but 4.8 % after it passes with the line kept and fails with
+    the line opened."""
+    designs = [PSSDesign(g, form="3") for g in GENS]
+    X = np.array([POST_WEAK, OWN_3MT])
+    kept = GPSOProblem(scn(15, 16, 0.25, "keep"), designs, min_damping=0.05)
+    assert kept.post_points == []                                     # the network after = before
+    ev_kept = kept.evaluate(X)
+    assert ev_kept.violation[0] != "small-signal damping" and ev_kept.damping_post is None
+    assert ev_kept.damping[0] == pytest.approx(0.0559, abs=5e-4)
+    trip = GPSOProblem(scn(15, 16, 0.25, "trip"), designs, min_damping=0.05)
+    (point,) = trip.post_points
+    assert point.checked and point.lines_opened == ("L15-16",) and point.residual < 1e-9 and point.reason == ""
+    system = trip.system
+    k = system.net.line_index["L15-16"]
+    assert final_condition(system, trip.scenarios[0]).line_on[k] is False
+    assert np.abs(point.x - system.x0).max() > 1e-3                  # another equilibrium than before the fault
+    intact = Simulator(system, record="none")
+    intact.x[0] = point.x
+    assert np.abs(intact.derivatives(0)).max() > 1e-3                 # which is none with the line in
+    ev = trip.evaluate(X)
+    assert ev.violation == ["small-signal damping after the disturbance", ev.violation[1]]
+    assert ev.violation[1] in ("", ev_kept.violation[1]) and not ev.feasible[0]
+    assert ev.damping_pre[0] >= 0.05 > ev.damping_post[0, 0] and ev.damping[0] == ev.damping_post[0, 0]
+    assert ev.damping_pre[0] == pytest.approx(ev_kept.damping[0], rel=1e-12)
+    assert ev.damping_post[1, 0] == pytest.approx(0.2148, abs=5e-4) and ev.feasible[1]   # the case's own PSS
+    off = GPSOProblem(scn(15, 16, 0.25, "trip"), designs, min_damping=0.05, post_disturbance=False)
+    assert off.post_points == [] and off.evaluate(X[:1]).violation[0] != "small-signal damping after the disturbance"
+    res = design(trip, n_particles=4, max_iter=2, stall_iter=2, seed=0, initial=X)
+    assert res.constraints["post_disturbance"][0]["lines_opened"] == ["L15-16"]
+    assert res.constraints["best_damping_post"][0] >= 0.05 and res.baseline["damping_post"][0] > 0.2
+    json.dumps(res.to_dict(), allow_nan=False)
+
+
+def test_a_fault_that_islands_a_dg_is_checked_before_the_disturbance_only():
+    p = GPSOProblem(scn(6, 7, 0.2, "trip"), [PSSDesign(g, form="3") for g in GENS], min_damping=0.05)
+    (point,) = p.post_points
+    assert not point.checked and "islands MT2 from the infinite bus" in point.reason
+    ev = p.evaluate(np.array([OWN_3MT]))
+    assert ev.damping_post is None and ev.damping[0] == pytest.approx(0.2133, abs=5e-4)
+    reclosed = Scenario("r", "ieee37_3mt", (Disturbance("line_loss", 0.1, 0.3, a=15, b=16),))
+    assert GPSOProblem(reclosed, [PSSDesign("MT3", form="3")], min_damping=0.05).post_points == []
+
+
+def test_positions_invert_the_settings_and_seeding_starts_from_the_settings_in_force():
+    three = GPSOProblem(scn(4, 5, 0.22), [PSSDesign(g, form="3") for g in GENS])
+    assert three.position() == pytest.approx(OWN_3MT)                  # KS 1, T1/T2 = 4, 1/(T2 sqrt 4) = 10
+    x = np.array([2.0, 3.0, 6.0, 0.5, 1.5, 9.0, 7.0, 0.2, 2.0])
+    assert three.position(settings_of(three, x)) == pytest.approx(x, rel=1e-12)
+    six = GPSOProblem(scn(4, 5, 0.22), [PSSDesign("MT1"), LFPIDesign("MT2")])
+    x6 = np.array([1.5, 0.3, 0.05, 0.2, 0.04, 7.0, 0.02, 0.3])
+    assert six.position(settings_of(six, x6)) == pytest.approx(x6, rel=1e-12)
+    assert six.position() == pytest.approx([1.0, 0.2, 0.05, 0.2, 0.05, 5.0, 0.3552, 0.2656])
+    based = GPSOProblem(scn(4, 5, 0.22), [PSSDesign("MT1", form="3")],
+                        base_settings={"IEEEST": {"PSS_MT1": {"KS": 2.5}}})
+    assert based.position() == pytest.approx([2.5, 4.0, 10.0])         # base_settings are in force
+    with pytest.raises(ValueError, match="3-parameter form"):
+        three.position({"IEEEST": {"PSS_MT1": {"T1": 0.3}}})
+    X, notes = three.seed_positions([None, {}, {"IEEEST": {"PSS_MT2": {"KS": 25.0}}},
+                                     {"IEEEST": {"PSS_MT3": {"T3": 0.5}}}])
+    assert X.shape == (1, 9) and len(notes) == 3
+    assert "same position" in notes[0] and "MT2.KS = 25 is outside" in notes[1] and "3-parameter" in notes[2]
+
+
+def test_a_seeded_design_is_feasible_where_the_unseeded_one_finds_nothing():
+    """ieee37_3mt with the damping check: 1 % of the box is damped 5 %, so 4 random particles
+    over 2 generations find no setting; seeded with the case's own PSS the design is feasible
+    and never worse than it."""
+    prob = GPSOProblem(scn(4, 5, 0.2), [PSSDesign(g, form="3") for g in GENS], min_damping=0.05)
+    plain = design(prob, n_particles=4, max_iter=2, stall_iter=2, seed=0)
+    assert not plain.feasible and "initial" not in plain.pso
+    seeded = design(prob, n_particles=4, max_iter=2, stall_iter=2, seed=0, initial="in-force")
+    assert seeded.feasible and seeded.J <= seeded.baseline["J"] * (1 + 1e-9)
+    assert seeded.pso["initial"]["x"] == [OWN_3MT] and "case's own" in seeded.pso["initial"]["what"]
+    assert seeded.pso["settings"]["n_initial"] == 1 and seeded.constraints["best_damping"] >= 0.05
+    with pytest.raises(ValueError, match="^initial"):
+        design(prob, n_particles=4, max_iter=1, initial="case")
+    with pytest.raises(ValueError, match="^initial"):
+        design(prob, n_particles=4, max_iter=1, initial=[[30.0] * 9])
+
+
 @pytest.mark.parametrize("build, message", [
     (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MTX")]), "MTX"),
     (lambda: PSSDesign("MT1", form="7"), "form"),
@@ -151,6 +244,7 @@ def test_design_with_the_damping_check_returns_a_damped_setting():
     (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")], min_damping=1.5), "min_damping"),
     (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")], min_damping="5%"), "min_damping"),
     (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")], damping_band=(5.0, 1.0)), "damping_band"),
+    (lambda: GPSOProblem(scn(4, 5, 0.2), [PSSDesign("MT1")], post_disturbance="yes"), "post_disturbance"),
 ])
 def test_bad_inputs_name_the_field(build, message):
     with pytest.raises(ValueError, match=message):

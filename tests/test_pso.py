@@ -238,6 +238,57 @@ def test_bad_input_names_the_field(kwargs, field):
         pso(args.pop("objective"), args.pop("bounds"), **args)
 
 
+def _needle(X):
+    """Feasible only within 0.01 of (0.7, -0.3): a random swarm of 10 practically never hits it
+    (its area is 8e-5 of the box); J is the distance to (0.705, -0.3)."""
+    d = np.hypot(X[:, 0] - 0.7, X[:, 1] + 0.3)
+    return np.hypot(X[:, 0] - 0.705, X[:, 1] + 0.3), d < 0.01
+
+
+@pytest.mark.parametrize("variant", ["modern", "appendix-d"])
+def test_seeded_positions_are_scored_first_and_the_result_is_never_worse(variant):
+    seed_x = np.array([[0.7, -0.3], [0.5, 0.5]])
+    rec = Recorder(_needle)
+    r = pso(rec, [(-1, 1), (-1, 1)], variant=variant, n_particles=10, max_iter=6, stall_iter=6, seed=4,
+            initial=seed_x)
+    assert np.array_equal(rec.X[0][:2], seed_x)                        # generation 1 holds the seeds
+    j_seed = float(_needle(seed_x)[0][0])
+    assert rec.out[0][1][0] and r.history[0] == j_seed                 # the first one feasible, scored at once
+    assert r.feasible and r.f <= j_seed and np.all(np.diff(r.history) <= 0)
+    assert r.settings["n_initial"] == 2
+    plain = pso(_needle, [(-1, 1), (-1, 1)], variant=variant, n_particles=10, max_iter=6, stall_iter=6, seed=4)
+    assert not plain.feasible                                          # what seeding is for
+    again = Recorder(_needle)
+    pso(again, [(-1, 1), (-1, 1)], variant=variant, n_particles=10, max_iter=6, stall_iter=6, seed=4)
+    assert np.array_equal(rec.X[0][2:], again.X[0][2:])                 # the other particles as unseeded
+    twice = pso(_needle, [(-1, 1), (-1, 1)], variant=variant, n_particles=10, max_iter=6, stall_iter=6, seed=4,
+                initial=seed_x)
+    assert np.array_equal(twice.history, r.history) and np.array_equal(twice.x, r.x)
+
+
+def test_a_seed_at_the_minimum_is_kept():
+    """Seeded with the minimiser, the best can only stay there (ties keep the first particle)."""
+    r = pso(sphere, [(-1, 1), (-2, 2)], seed=0, n_particles=5, max_iter=5, initial=[0.0, 0.0])
+    assert r.f == 0.0 and np.array_equal(r.x, [0.0, 0.0]) and r.stop_reason == "max_iter"
+    full = pso(sphere, [(-1, 1)], seed=0, n_particles=3, max_iter=2, initial=[[0.5], [0.1], [-0.2]])
+    assert full.history[0] == pytest.approx(0.01)                      # k = n_particles: no random particle
+
+
+@pytest.mark.parametrize("initial, message", [
+    ([[0.0, 0.0]], r"shape \(k, 1\)"),
+    ([[[0.0]]], "shape"),
+    (np.zeros((0, 1)), "shape"),
+    (np.zeros((6, 1)), "n_particles = 5"),
+    ([[0.0], [np.nan]], r"finite, not so in rows \[1\]"),
+    ([[np.inf]], "finite"),
+    ([[0.5], [1.5]], r"row 1, dimension 0: 1.5 is outside the bounds \[-1.0, 1.0\]"),
+    ([["a"]], "not an array of numbers"),
+])
+def test_bad_initial_positions_raise(initial, message):
+    with pytest.raises(ValueError, match=f"^initial: .*{message}"):
+        pso(sphere, [(-1.0, 1.0)], n_particles=5, seed=0, initial=initial)
+
+
 def test_reproduce_section_3_pso_smoke(tmp_path):
     from dgenv.reproduce.section_3_pso import run
 

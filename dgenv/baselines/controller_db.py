@@ -24,8 +24,15 @@ Two rules keep a build from storing settings worse than those in force (docs/gps
   design run and the guided envelopes do not see a sustained small oscillation; this does.
 - **Keep the incumbent**: an entry stores the GPSO's setting only if it passed every check and
   its J is below the incumbent's (the case's own PSS settings, scored on the same design
-  disturbance under the same constraints); otherwise the incumbent is stored with its J and
-  ``provenance["method"] = "incumbent"``, with the reason and the GPSO's result beside it.
+  disturbance under the same constraints) by more than :data:`J_RTOL`; otherwise the incumbent
+  is stored with its J and ``provenance["method"] = "incumbent"``, with the reason and the
+  GPSO's result beside it.
+
+The swarm is seeded (``seeding``, default :data:`DB_SEEDING`): ``"incumbent"`` puts one
+particle of the initial swarm at the case's own PSS settings, which pass the damping check, so
+a small swarm always holds a feasible particle; ``"neighbours"`` adds the settings already
+stored for the classes of adjacent lines (sharing a bus, same PST code), up to
+:data:`MAX_NEIGHBOUR_SEEDS`; ``"none"`` draws the whole swarm (the builds before seeding).
 """
 
 from __future__ import annotations
@@ -40,6 +47,10 @@ from ..atomic import atomic_open
 
 FORMAT = "dgenv-controller-db"
 DB_MIN_DAMPING = 0.05      # minimum damping ratio of every mode of a stored setting (5 %, docs/gpso.md)
+SEEDINGS = ("none", "incumbent", "neighbours")
+DB_SEEDING = "incumbent"   # initial swarm of a class design: the case's own PSS plus random particles
+MAX_NEIGHBOUR_SEEDS = 4    # stored settings of adjacent classes seeded at most (seeding "neighbours")
+J_RTOL = 1e-9              # relative: a J this close to the incumbent's is a tie (batched runs differ by round-off)
 SCHEMA_VERSION = 1
 CODES = (0, 1, 2, 3, 4, 5)
 
@@ -172,8 +183,10 @@ def keep_or_replace(res, J_incumbent, incumbent_what: str) -> tuple:
     """The keep-the-incumbent rule on a :class:`~dgenv.baselines.gpso.DesignResult`: ``(use,
     reason)``, ``use`` one of ``"gpso"`` (feasible, so it passed the guided constraints and the
     damping check when on, and J below ``J_incumbent``, or the incumbent infeasible: ``None``),
-    ``"incumbent"`` (feasible itself and not beaten) or ``None`` (neither feasible)."""
-    if res.feasible and (J_incumbent is None or res.J < J_incumbent):
+    ``"incumbent"`` (feasible itself and not beaten) or ``None`` (neither feasible). "Below"
+    means by more than :data:`J_RTOL` of ``J_incumbent``: a GPSO seeded with the incumbent
+    returns it with a J that may differ in the last digits, which is no improvement."""
+    if res.feasible and (J_incumbent is None or res.J < J_incumbent * (1.0 - J_RTOL)):
         return "gpso", ""
     if J_incumbent is None:
         return None, f"GPSO found no feasible setting and {incumbent_what} are infeasible too"
@@ -183,17 +196,63 @@ def keep_or_replace(res, J_incumbent, incumbent_what: str) -> tuple:
     return "incumbent", f"GPSO found no setting that passes the guided constraints{check}"
 
 
+def _check_seeding(seeding) -> str:
+    if seeding not in SEEDINGS:
+        raise ValueError(f"seeding: expected one of {SEEDINGS}, got {seeding!r}")
+    return seeding
+
+
+def seed_candidates(case, seeding: str, neighbours=()) -> list:
+    """Settings to seed a class design with (:meth:`~dgenv.baselines.gpso.GPSOProblem.seed_positions`
+    candidates, ``{model: {idx: {field: value}}}``): none, the settings in force (``None``: the
+    case's own PSS) or those plus each of ``neighbours`` (``{gen: {field: value}}`` stored
+    settings of other classes; ``case`` a loaded case)."""
+    from .gpso import _controller_of
+
+    if _check_seeding(seeding) == "none":
+        return []
+    out = [None]
+    for gs in (neighbours if seeding == "neighbours" else ()):
+        out.append({"IEEEST": {_controller_of(case, "IEEEST", g): {f: v for f, v in fields.items() if f != "u"}
+                               for g, fields in gs.items()}})
+    return out
+
+
+def neighbour_settings(db: ControllerDB, line, code: int, gens, limit: int = MAX_NEIGHBOUR_SEEDS) -> list:
+    """Up to ``limit`` distinct ``{gen: {field: value}}`` stored in ``db`` for the classes of
+    PST code ``code`` on lines that share a bus with ``line`` (itself excluded), in the order
+    the entries were stored, each holding a setting for every DG of ``gens``."""
+    ends = {line[0], line[1]}
+    out = []
+    for e in db.entries.values():
+        a, b = e["line"]
+        if e["code"] != int(code) or {a, b} == ends or not ({a, b} & ends):
+            continue
+        if not all(str(g) in e["gens"] for g in gens):
+            continue
+        gs = {g: dict(e["gens"][str(g)]) for g in gens}
+        if gs not in out:
+            out.append(gs)
+        if len(out) >= limit:
+            break
+    return out
+
+
 def design_class(case: str, line, code: int, gens, *, t_on: float = 0.1, t_clear: float = 0.15,
                  mode: str = "keep", form: str = "3", n_particles: int = 30, max_iter: int = 20,
                  stall_iter: int = 6, seed: int = 0, t_end: float = 5.0, speed_band: float = None,
-                 min_damping: float = DB_MIN_DAMPING):
+                 min_damping: float = DB_MIN_DAMPING, seeding: str = DB_SEEDING, neighbours=()):
     """GPSO design of the PSSs of ``gens`` for one fault class; returns
     ``(gen_settings, J, provenance)``: the GPSO's setting if it beats the case's own PSS
     settings (the incumbent) on the design disturbance, else the incumbent (provenance method
     ``"incumbent"``, with the reason); ``gen_settings`` empty when neither is feasible.
     ``speed_band``: see :func:`guided_constraints` (None: the GPSO's default constraints);
     ``min_damping``: the small-signal damping check of every particle (a damping ratio,
-    default 5 %; None switches it off; ``GPSOProblem``)."""
+    default 5 %; None switches it off; ``GPSOProblem``; a class whose fault opens a line is
+    also checked at the post-disturbance point). ``seeding``: one of :data:`SEEDINGS` (module
+    docstring), ``neighbours``: the stored settings ``{gen: {field: value}}`` that
+    ``"neighbours"`` seeds besides the incumbent (:func:`neighbour_settings`); at most
+    ``n_particles`` seeds, the incumbent first."""
     from ..scenarios import Disturbance, Scenario
     from .gpso import GPSOProblem, PSSDesign, _controller_of, design
 
@@ -207,12 +266,18 @@ def design_class(case: str, line, code: int, gens, *, t_on: float = 0.1, t_clear
     scn = Scenario(f"db/{a}-{b}/{code}", case, (d,))
     problem = GPSOProblem(scn, [PSSDesign(g, form=form) for g in gens], t_end=t_end,
                           constraints=guided_constraints(t_clear, speed_band), min_damping=min_damping)
-    res = design(problem, n_particles=n_particles, max_iter=max_iter, stall_iter=stall_iter, seed=seed)
+    X0, _ = problem.seed_positions(seed_candidates(problem.case, seeding, neighbours))
+    X0 = X0[:n_particles]
+    res = design(problem, n_particles=n_particles, max_iter=max_iter, stall_iter=stall_iter, seed=seed,
+                 initial=X0 if len(X0) else None)
     use, reason = keep_or_replace(res, res.baseline["J"], "the case's own PSS settings")
     prov = {"method": "gpso", "scenario": scn.to_dict(), "form": form, "n_particles": n_particles,
             "max_iter": max_iter, "stall_iter": stall_iter, "seed": seed, "index": res.index,
+            "seeding": seeding, "seeds": int(len(X0)),
             **({} if speed_band is None else {"speed_band": float(speed_band)}),
             "min_damping": min_damping, "generations": res.pso["iterations"],
+            **({"post_disturbance": res.constraints["post_disturbance"]} if "post_disturbance" in res.constraints
+               else {}),
             "J_case_settings": res.baseline["J"], "damping_case_settings": res.baseline.get("damping"),
             "wall_s": round(res.wall_s, 3), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     if use == "gpso":
@@ -235,6 +300,8 @@ def build_database(case: str, path, *, lines=None, codes=(0,), gens=None, resume
     ``lines``: (a, b) pairs (default: every in-service line, fault at its first-named end);
     ``gens``: DGs designed together (default: every synchronous machine). The file is saved
     after each class; with ``resume`` an existing file is loaded and its classes skipped.
+    ``design_kw``: :func:`design_class`'s options; with ``seeding="neighbours"`` each class is
+    seeded with the settings stored so far for its adjacent classes (:func:`neighbour_settings`).
     """
     from ..scenarios import system_for
 
@@ -245,7 +312,10 @@ def build_database(case: str, path, *, lines=None, codes=(0,), gens=None, resume
                  for k in range(len(net.line_ids)) if net.line_in_service[k]
                  and net.bus_ids[net.line_from[k]] not in [net.bus_ids[i] for i in system.infinite_bus]]
     gens = list(gens or [system.gen_ids[g] for g in system.sync_slots])
-    design_kw = {"min_damping": DB_MIN_DAMPING, **design_kw}
+    design_kw = {"min_damping": DB_MIN_DAMPING, "seeding": DB_SEEDING, **design_kw}
+    _check_seeding(design_kw["seeding"])
+    if "neighbours" in design_kw:
+        raise ValueError("neighbours: build_database finds each class's neighbours itself (seeding='neighbours')")
     if resume and os.path.exists(path):
         db = ControllerDB.load(path)
         if db.case != case:
@@ -258,7 +328,8 @@ def build_database(case: str, path, *, lines=None, codes=(0,), gens=None, resume
         db = ControllerDB(case, meta={"gens": gens, "design": {k: v for k, v in design_kw.items()}})
     todo = [(tuple(ln), c) for ln in lines for c in codes if _key(ln, c) not in db.entries]
     for ln, c in tqdm(todo, desc=f"controller database {case}", disable=not progress):
-        settings, J, prov = design_class(case, ln, c, gens, **design_kw)
+        near = neighbour_settings(db, ln, c, gens) if design_kw["seeding"] == "neighbours" else ()
+        settings, J, prov = design_class(case, ln, c, gens, neighbours=near, **design_kw)
         if settings:
             db.put(ln, c, settings, J, prov)
         else:                  # designed, nothing feasible: kept (empty) so a resumed build skips it
@@ -292,7 +363,7 @@ def cmd_database(args) -> int:
                         gens=args.gens.split(",") if args.gens else None, resume=not args.fresh,
                         t_clear=args.t_clear, mode=args.mode, form=args.form, n_particles=args.particles,
                         max_iter=args.iters, stall_iter=args.stall, seed=args.seed,
-                        min_damping=None if args.no_damping_check else args.min_damping,
+                        min_damping=None if args.no_damping_check else args.min_damping, seeding=args.seeding,
                         **({} if args.speed_band is None else {"speed_band": args.speed_band}))
     print(f"{args.case}: {len(db)} classes in {args.path}")
     return 0
@@ -320,5 +391,9 @@ def add_cli(sub) -> None:
                    help="small-signal check: smallest damping ratio allowed for any mode of a design at the "
                    f"operating point (default {DB_MIN_DAMPING})")
     p.add_argument("--no-damping-check", action="store_true", help="switch the small-signal damping check off")
+    p.add_argument("--seeding", choices=SEEDINGS, default=DB_SEEDING,
+                   help="initial swarm of each class: incumbent = one particle at the case's own PSS settings; "
+                   "neighbours = also the settings stored for adjacent lines' classes; none = all random "
+                   f"(default {DB_SEEDING})")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming an existing file")
     p.set_defaults(func=cmd_database)

@@ -9,7 +9,9 @@ Disturbances come from ``--fault`` (repeatable; all share ``--t-fault``, ``--t-c
 ``--clear-mode``, ``--code``) or from ``--scenarios FILE`` (a JSON list of scenario dicts,
 ``dgenv.scenarios.Scenario.to_dict``). The design file holds the settings, J, the baseline (the
 case's own settings on the same disturbances), the constraint record and the PSO history; apply
-it with ``dgenv simulate ... --design design.json``.
+it with ``dgenv simulate ... --design design.json``. ``--initial in-force`` starts one particle
+of the swarm at the case's own settings of the designed controllers (the result is then never
+worse than them); the default draws the whole swarm.
 """
 
 from __future__ import annotations
@@ -92,7 +94,8 @@ def cmd_design(args) -> int:
         raise ValueError("nothing to design: give --pss GEN[,GEN...] and/or --lfpi GEN[,GEN...]")
     problem = GPSOProblem(scenarios, designs, index=args.index, alpha=args.alpha, beta=args.beta, t_end=args.t_end)
     res = design(problem, variant=args.variant, n_particles=args.particles, max_iter=args.iters,
-                 stall_iter=args.stall, seed=args.seed, progress=not args.no_progress)
+                 stall_iter=args.stall, seed=args.seed, progress=not args.no_progress,
+                 initial=None if args.initial == "random" else args.initial)
     res.save(args.out)
     base = res.baseline.get("J")
     print(f"{problem.case.name}: {len(problem.names)} parameters, {len(scenarios)} disturbance(s); "
@@ -157,6 +160,8 @@ def add_cli(sub, parse_fault) -> None:
     p.add_argument("--iters", type=int, default=50, help="generations, the initial swarm included")
     p.add_argument("--stall", type=int, default=10, help="stop after this many generations without improvement")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--initial", choices=("random", "in-force"), default="random",
+                   help="initial swarm: all random, or one particle at the case's own settings (in-force)")
     p.add_argument("--out", required=True, help="design JSON file to write")
     p.add_argument("--plot", help="convergence PNG to write")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -19,9 +19,13 @@ Pieces:
 - :class:`GPSOProblem`: callable ``f(X) -> (J, feasible)`` for :func:`dgenv.baselines.pso.pso`;
   with ``min_damping`` it also rejects, before simulating them, the particles whose linearised
   system at the operating point has a mode damped less than that (a sustained oscillation the
-  index over the short design run and the envelopes do not see; docs/gpso.md);
+  index over the short design run and the envelopes do not see; docs/gpso.md), and, for a
+  disturbance that leaves a line open, also at the post-disturbance operating point
+  (:class:`PostDisturbancePoint`);
 - :func:`design`: runs PSO on a problem and returns a :class:`DesignResult` (settings, J, the
-  constraint record, convergence history), written as JSON by :meth:`DesignResult.save`.
+  constraint record, convergence history), written as JSON by :meth:`DesignResult.save`; with
+  ``initial`` the swarm starts from given positions, e.g. the settings in force
+  (:meth:`GPSOProblem.position`, :meth:`GPSOProblem.seed_positions`).
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from ..atomic import atomic_open
 from ..metrics import INDICES, performance_index, speed_deviation
 from ..scenarios import Scenario, system_for
 from ..sim.engine import Simulator
+from ..sim.events import GenSwitch, LineSwitch, LoadStep
 from ..sim.kernel import ST_GUIDED, ST_OK
 from .pso import pso
 
@@ -51,6 +56,10 @@ PSS3_FIELDS = ("KS", "GAMMA", "SIGMA")
 PSS_BOUNDS = {"KS": (0.0, 20.0), "T1": (0.06, 1.0), "T2": (0.01, 0.2), "T3": (0.06, 1.0), "T4": (0.01, 0.2),
               "TW": (1.0, 10.0), "GAMMA": (0.1, 10.0), "SIGMA": (1.0, 12.0)}
 LFPI_BOUNDS = {"kp": (0.0, 0.1), "ki": (0.001, 0.8)}
+NEWTON_TOL = 1e-9          # 1/s: max |dx/dt| / scale at which the post-disturbance Newton solve stops
+NEWTON_MAX_ITER = 25       # Newton iterations before a post-disturbance equilibrium counts as not found
+SEED_TOL = 1e-9            # relative to a bound's range: seeds this close outside a bound are moved onto it
+INITIAL_IN_FORCE = "in-force"
 
 
 def _controller_of(case, model: str, gen) -> str:
@@ -124,6 +133,33 @@ class PSSDesign:
             sim.set_param("IEEEST", idx, f, v, scenarios)
         sim.set_param("IEEEST", idx, "u", 1.0, scenarios)
 
+    def position(self, get) -> list:
+        """The free parameters (:attr:`names` order, their units: KS in pu/pu, time constants
+        in s, GAMMA dimensionless, SIGMA in rad/s) that give the IEEEST fields ``get(field)``;
+        the inverse of :meth:`fields` (the PSS's on/off flag ``u`` is not a parameter). The
+        3-parameter form needs T1 = T3 and T2 = T4 > 0 (gamma = T1/T2, sigma = 1/(T2 sqrt(gamma)));
+        TW needs T5 = T6. ValueError otherwise."""
+        names = self.names
+        out = {}
+        if self.form == "3":
+            t1, t2, t3, t4 = (float(get(f)) for f in ("T1", "T2", "T3", "T4"))
+            same = math.isclose(t1, t3, rel_tol=1e-9) and math.isclose(t2, t4, rel_tol=1e-9)
+            if not (t2 > 0.0 and t1 > 0.0 and same):
+                raise ValueError(f"PSS of {self.gen}: T1..T4 = {t1:g}, {t2:g}, {t3:g}, {t4:g} s are not of the "
+                                 "3-parameter form (T1 = T3 > 0, T2 = T4 > 0)")
+            gamma = t1 / t2
+            out = {"KS": float(get("KS")), "GAMMA": gamma, "SIGMA": 1.0 / (t2 * math.sqrt(gamma))}
+        else:
+            for n in names:
+                if n == "TW":
+                    t5, t6 = float(get("T5")), float(get("T6"))
+                    if not math.isclose(t5, t6, rel_tol=1e-9):
+                        raise ValueError(f"PSS of {self.gen}: T5 = {t5:g} s and T6 = {t6:g} s differ; TW sets both")
+                    out["TW"] = t5
+                else:
+                    out[n] = float(get(n))
+        return [out[n] for n in names]
+
 
 @dataclass(frozen=True)
 class LFPIDesign:
@@ -156,6 +192,10 @@ class LFPIDesign:
         for f in ("kw", "kp", "ki"):
             if f in self.fields(X):
                 sim.set_param("LFPI", idx, f, self.fields(X)[f], scenarios)
+
+    def position(self, get) -> list:
+        """The free gains (kp in pu/pu, ki in 1/s) of the LFPI fields ``get(field)``."""
+        return [float(get(n)) for n in self.names]
 
 
 @dataclass(frozen=True)
@@ -243,7 +283,118 @@ class Evaluation:
     violation: list
     t_violation: np.ndarray
     wall_s: float
-    damping: np.ndarray = None      # per particle: small-signal margin (with ``min_damping``), else None
+    damping: np.ndarray = None       # per particle: smallest small-signal margin over the points checked
+    damping_pre: np.ndarray = None   # per particle: margin at the pre-disturbance operating point
+    damping_post: np.ndarray = None  # (particles, checked post-disturbance points); NaN where not reached
+
+
+@dataclass
+class PostDisturbancePoint:
+    """The operating point after a scenario's disturbances, for the small-signal check.
+
+    A scenario whose events leave the network different from the pre-disturbance one in its
+    lines (a fault cleared by opening its line, a line lost and not reclosed) settles, if at
+    all, at another equilibrium. ``scenario``: index into ``GPSOProblem.scenarios`` (``scenario_id``
+    its id); ``lines_opened`` / ``lines_closed``: case idx of the lines whose state differs at
+    the end; ``events``: simulator events at t = 0 s that put a fresh Simulator into the final
+    network condition (lines, load scales, machine connections); ``x``: the equilibrium there,
+    (ng, NSTATE), found by Newton's method from the pre-disturbance state with the controllers'
+    references unchanged (None when it is not checked); ``residual``: its max |dx/dt| / scale
+    (1/s); ``iterations``: Newton iterations; ``reason``: why it is not checked ("" when it is).
+    The equilibrium does not depend on the PSS parameters (the washout's output is zero there)
+    nor on the LFPI gains (its integrator holds the power reference), so one point serves every
+    particle; each particle's residual is checked again before its margin counts.
+    """
+
+    scenario: int
+    scenario_id: str
+    lines_opened: tuple
+    lines_closed: tuple
+    events: tuple
+    x: np.ndarray = None
+    residual: float = math.nan
+    iterations: int = 0
+    reason: str = ""
+
+    @property
+    def checked(self) -> bool:
+        return self.x is not None
+
+    def to_dict(self) -> dict:
+        return {"scenario": self.scenario_id, "lines_opened": list(self.lines_opened),
+                "lines_closed": list(self.lines_closed), "checked": self.checked,
+                "residual": float(self.residual) if math.isfinite(self.residual) else None,
+                "iterations": self.iterations, "reason": self.reason}
+
+
+def final_condition(system, scenario: Scenario):
+    """The network condition (:class:`~dgenv.sim.system.Condition`) of ``system`` after every
+    event of ``scenario``, applied in time order."""
+    acts = sorted(((t, a) for e in scenario.sim_events(system.net) for t, a in e.actions()), key=lambda p: p[0])
+    cond = system.initial_condition()
+    for _, action in acts:
+        cond = system.apply(cond, action)
+    return cond
+
+
+def _condition_events(system, cond) -> tuple:
+    """Events at t = 0 s that take a Simulator of ``system`` from its initial condition to ``cond``."""
+    c0, net = system.initial_condition(), system.net
+    out = [LineSwitch(net.line_ids[k], 0.0, close=bool(on))
+           for k, (on, was) in enumerate(zip(cond.line_on, c0.line_on)) if on != was]
+    out += [LoadStep(0.0, float(sc), bus=net.bus_ids[i])
+            for i, (sc, was) in enumerate(zip(cond.load_scale, c0.load_scale)) if sc != was]
+    out += [GenSwitch(system.gen_ids[g], 0.0, online=bool(on))
+            for g, (on, was) in enumerate(zip(cond.gen_on, c0.gen_on)) if on != was]
+    return tuple(out)
+
+
+def _islanded(system, cond) -> str:
+    """Why ``cond`` has no common-frequency equilibrium by its topology ("" if it may have one):
+    an on-line synchronous machine cut off from the infinite bus, or, without one, the machines
+    split into several islands."""
+    labels = system.net.components(np.array(cond.line_on, dtype=bool))
+    sync = [g for g in system.sync_slots if cond.gen_on[g]]
+    if len(system.infinite_bus):
+        live = set(labels[system.infinite_bus].tolist())
+        cut = [str(system.gen_ids[g]) for g in sync if labels[system.gen_bus[g]] not in live]
+        return f"islands {', '.join(cut)} from the infinite bus" if cut else ""
+    groups = {int(labels[system.gen_bus[g]]) for g in sync}
+    return f"splits the synchronous machines into {len(groups)} islands" if len(groups) > 1 else ""
+
+
+def _residual(sim, idx: np.ndarray) -> tuple:
+    f = sim.derivatives(0).reshape(-1)
+    x = sim.x[0].reshape(-1)
+    return f, float(np.max(np.abs(f[idx]) / np.maximum(1.0, np.abs(x[idx])))) if idx.size else 0.0
+
+
+def post_disturbance_equilibrium(sim, x_start, *, tol: float = NEWTON_TOL, max_iter: int = NEWTON_MAX_ITER):
+    """Newton's method for ``f(x) = 0`` on scenario 0 of ``sim`` (its present network condition and
+    parameters) from the state ``x_start`` (ng, NSTATE). Each step solves ``A dx = -f`` on the
+    active states with the finite-difference state matrix (:func:`dgenv.smallsignal.linearise_batch`;
+    least squares, so the zero modes of a system without an infinite bus do not make it singular).
+    Returns ``(x, residual, iterations)``: ``x`` None when the residual (max |dx/dt| / scale,
+    1/s) has not fallen below ``tol`` after ``max_iter`` steps or stops being finite."""
+    from ..smallsignal import active_state_mask, linearise_batch
+
+    sim.x[0] = x_start
+    idx = np.flatnonzero(active_state_mask(sim, 0).reshape(-1))
+    f, r = _residual(sim, idx)
+    for it in range(max_iter):
+        if r < tol:
+            return sim.x[0].copy(), r, it
+        A, _ = linearise_batch(sim, [0], check_equilibrium=False)[0]
+        dx = np.linalg.lstsq(A, f[idx], rcond=None)[0]
+        x = sim.x[0].reshape(-1).copy()
+        x[idx] -= dx
+        if not np.all(np.isfinite(x)):
+            return None, math.inf, it + 1
+        sim.x[0] = x.reshape(sim.x[0].shape)
+        f, r = _residual(sim, idx)
+        if not math.isfinite(r):
+            return None, math.inf, it + 1
+    return (sim.x[0].copy(), r, max_iter) if r < tol else (None, r, max_iter)
 
 
 class GPSOProblem:
@@ -270,12 +421,20 @@ class GPSOProblem:
     initial point that is no equilibrium is infeasible ("small-signal damping") and is not
     simulated. ``damping_band``: the frequencies (Hz) of the oscillatory modes checked
     (default every one; real modes always count). About 1 ms per particle on the feeders.
+    ``post_disturbance`` (default True, with ``min_damping`` only): for every scenario that
+    leaves a line open (a fault cleared by opening its line, a lost line), each particle that
+    passes at the pre-disturbance point is also linearised at the post-disturbance equilibrium
+    (:class:`PostDisturbancePoint`, listed in :attr:`post_points`) and must pass there too
+    (violation "small-signal damping after the disturbance"). A point the network cannot have
+    (a synchronous machine islanded from the infinite bus) or where Newton's method finds no
+    equilibrium is not checked; its ``reason`` says why.
     """
 
     def __init__(self, scenarios, designs, *, index: str = "eq4.1", alpha: float = 1.0, beta: float = 1.0,
                  index_gens=None, constraints: GuidedConstraints = None, t_end: float = 5.0, chunk: float = 0.05,
                  dt: float = None, system=None, speed_reference: str = "nominal", angle_reference="auto",
-                 base_settings: dict = None, min_damping: float = None, damping_band=(0.0, math.inf)):
+                 base_settings: dict = None, min_damping: float = None, damping_band=(0.0, math.inf),
+                 post_disturbance: bool = True):
         scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
         if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
             raise ValueError("scenarios: need one or more dgenv.scenarios.Scenario objects")
@@ -322,8 +481,110 @@ class GPSOProblem:
         self.dt = dt if dt is not None else Simulator(self.system, record="none").dt
         self.names = [f"{d.gen}.{n}" for d in self.designs for n in d.names]
         self.bounds = np.array([b for d in self.designs for b in d.bounds_rows()], dtype=float)
+        if not isinstance(post_disturbance, bool):
+            raise ValueError(f"post_disturbance: must be True or False, got {post_disturbance!r}")
+        self.post_disturbance = post_disturbance
+        self.post_points = self._post_points() if min_damping is not None and post_disturbance else []
         self.calls = 0
         self.last = None
+
+    def _post_points(self) -> list:
+        """:class:`PostDisturbancePoint` of every scenario whose events leave its lines switched."""
+        out = []
+        sys_, net = self.system, self.system.net
+        c0 = sys_.initial_condition()
+        for j, scn in enumerate(self.scenarios):
+            cond = final_condition(sys_, scn)
+            if cond.line_on == c0.line_on:
+                continue
+            pairs = list(enumerate(zip(cond.line_on, c0.line_on)))
+            opened = tuple(net.line_ids[k] for k, (on, was) in pairs if was and not on)
+            closed = tuple(net.line_ids[k] for k, (on, was) in pairs if on and not was)
+            point = PostDisturbancePoint(j, scn.id, opened, closed, _condition_events(sys_, cond))
+            what = ("opening line " + ", ".join(map(str, opened)) if opened
+                    else "closing line " + ", ".join(map(str, closed)))
+            why = _islanded(sys_, cond)
+            if why:
+                point.reason = f"{what} {why}: no post-disturbance equilibrium; checked before the disturbance only"
+            else:
+                sim = self._post_simulator(point, 1)
+                apply_settings(sim, self.base_settings)
+                x, point.residual, point.iterations = post_disturbance_equilibrium(sim, sys_.x0)
+                if x is None:
+                    point.reason = (f"after {what}, Newton's method found no equilibrium (residual "
+                                    f"{point.residual:.3g} 1/s after {point.iterations} iterations); "
+                                    "checked before the disturbance only")
+                point.x = x
+            out.append(point)
+        return out
+
+    def _post_simulator(self, point: PostDisturbancePoint, n: int) -> Simulator:
+        """A Simulator of ``n`` scenarios in ``point``'s network condition (one step taken to
+        switch it in), its states at ``point.x`` when known."""
+        sim = Simulator(self.system, batch=n, dt=self.dt, record="none")
+        sim.add_events(point.events)
+        if point.x is not None:
+            sim.x[:] = point.x
+        sim.advance(self.dt)
+        if point.x is not None:
+            sim.x[:] = point.x
+        return sim
+
+    def settings_in_force(self) -> dict:
+        """``{model: {idx: {field: value}}}`` of the designed controllers before any particle's
+        parameters are applied: ``base_settings`` over the case's own records (IEEEST fields KS
+        in pu/pu, T1-T6 in s; LFPI kp in pu/pu, ki in 1/s, kw)."""
+        out = {}
+        for d in self.designs:
+            model = "IEEEST" if isinstance(d, PSSDesign) else "LFPI"
+            idx = _controller_of(self.case, model, d.gen)
+            rec = next(r for r in self.case.records(model) if r["idx"] == idx)
+            fields = {k: float(v) for k, v in rec.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+            fields.update(self.base_settings.get(model, {}).get(idx, {}))
+            out.setdefault(model, {})[idx] = fields
+        return out
+
+    def position(self, settings: dict = None) -> np.ndarray:
+        """The parameter vector (:attr:`names`, units of :attr:`bounds`) that reproduces the
+        controller settings ``settings`` (``{model: {idx: {field: value}}}``, as a design's
+        ``settings``); fields it lacks come from :meth:`settings_in_force`, so ``position()``
+        is the settings in force. Not clipped to the bounds; ValueError where a design block
+        cannot express them (:meth:`PSSDesign.position`)."""
+        force = self.settings_in_force()
+        settings = settings or {}
+        x = []
+        for d in self.designs:
+            model = "IEEEST" if isinstance(d, PSSDesign) else "LFPI"
+            idx = _controller_of(self.case, model, d.gen)
+            given, known = settings.get(model, {}).get(idx, {}), force[model][idx]
+            x += d.position(lambda f, g=given, k=known: g[f] if f in g else k[f])
+        return np.array(x, dtype=float)
+
+    def seed_positions(self, candidates) -> tuple:
+        """``(X, notes)``: the positions (k, n_dims) of the candidate settings (each as for
+        :meth:`position`; ``None`` or ``{}`` is the settings in force) that the design can
+        express inside its bounds, in order, duplicates dropped; a value within
+        :data:`SEED_TOL` of the range outside a bound (round-off) is moved onto it. ``notes``:
+        one line per candidate dropped, with the reason. ``X`` has 0 rows when none is left."""
+        lo, hi = self.bounds[:, 0], self.bounds[:, 1]
+        tol = SEED_TOL * (hi - lo)
+        rows, notes = [], []
+        for k, c in enumerate(candidates):
+            try:
+                x = self.position(c)
+            except ValueError as exc:
+                notes.append(f"candidate {k}: {exc}")
+                continue
+            x = np.where((x < lo) & (x >= lo - tol), lo, np.where((x > hi) & (x <= hi + tol), hi, x))
+            out = np.flatnonzero((x < lo) | (x > hi))
+            if out.size:
+                notes.append(f"candidate {k}: {self.names[out[0]]} = {x[out[0]]:.6g} is outside the bounds "
+                             f"[{lo[out[0]]:g}, {hi[out[0]]:g}]")
+            elif any(np.array_equal(x, r) for r in rows):
+                notes.append(f"candidate {k}: the same position as an earlier one")
+            else:
+                rows.append(x)
+        return (np.array(rows) if rows else np.zeros((0, self.n_dims))), notes
 
     @property
     def n_dims(self) -> int:
@@ -333,24 +594,60 @@ class GPSOProblem:
         ev = self.evaluate(X)
         return ev.J, ev.feasible
 
-    def simulator(self, X) -> Simulator:
-        """A Simulator with one scenario per (particle, disturbance), parameters applied;
-        ``X = None``: one particle with the case's own settings."""
-        if X is not None:
-            X = np.atleast_2d(np.asarray(X, dtype=float))
-            if X.ndim != 2 or X.shape[1] != self.n_dims:
-                raise ValueError(f"X: expected {self.n_dims} columns ({self.names}), got shape {X.shape}")
-        n, nd = (1 if X is None else len(X)), len(self.scenarios)
-        sim = Simulator(self.system, batch=n * nd, dt=self.dt, record="gens")
+    def _check_X(self, X):
+        if X is None:
+            return None
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        if X.ndim != 2 or X.shape[1] != self.n_dims:
+            raise ValueError(f"X: expected {self.n_dims} columns ({self.names}), got shape {X.shape}")
+        return X
+
+    def _apply(self, sim, X, repeat: int = 1) -> None:
+        """``base_settings``, then the parameters of ``X`` (each row ``repeat`` times in a row)."""
         apply_settings(sim, self.base_settings)
         col = 0
         for d in self.designs if X is not None else ():
             k = len(d.names)
-            d.apply(sim, self.case, np.repeat(X[:, col:col + k], nd, axis=0), None)
+            d.apply(sim, self.case, np.repeat(X[:, col:col + k], repeat, axis=0), None)
             col += k
+
+    def simulator(self, X) -> Simulator:
+        """A Simulator with one scenario per (particle, disturbance), parameters applied;
+        ``X = None``: one particle with the case's own settings."""
+        X = self._check_X(X)
+        n, nd = (1 if X is None else len(X)), len(self.scenarios)
+        sim = Simulator(self.system, batch=n * nd, dt=self.dt, record="gens")
+        self._apply(sim, X, nd)
         for j, scn in enumerate(self.scenarios):
             sim.add_events(scn.sim_events(self.system.net), scenarios=list(range(j, n * nd, nd)))
         return sim
+
+    def post_damping(self, X, rows=None) -> np.ndarray:
+        """Small-signal margins (particles, checked :attr:`post_points`) of the particles ``X``
+        (``None``: the case's own settings, one row) at each checked post-disturbance
+        equilibrium; only the particles ``rows`` (indices or a boolean mask; default all) are
+        linearised, the others are NaN, as is a particle whose residual there exceeds
+        :data:`dgenv.smallsignal.EQ_TOL` (1/s)."""
+        from ..smallsignal import EQ_TOL, damping_batch
+
+        X = self._check_X(X)
+        n = 1 if X is None else len(X)
+        points = [p for p in self.post_points if p.checked]
+        out = np.full((n, len(points)), np.nan)
+        if rows is None:
+            rows = np.arange(n)
+        else:
+            rows = np.asarray(rows)
+            rows = np.flatnonzero(rows) if rows.dtype == bool else rows.astype(int)
+        if not points or rows.size == 0:
+            return out
+        for c, p in enumerate(points):
+            sim = self._post_simulator(p, int(rows.size))
+            self._apply(sim, None if X is None else X[rows])
+            sim.x[:] = p.x
+            m, resid = damping_batch(sim, freq_band=self.damping_band)
+            out[rows, c] = np.where(resid <= EQ_TOL, m, np.nan)
+        return out
 
     def evaluate(self, X) -> Evaluation:
         """Score the particles ``X`` (``None``: the case's own controller settings)."""
@@ -361,12 +658,18 @@ class GPSOProblem:
         t_dist = np.tile([s.t_disturbance or 0.0 for s in self.scenarios], n)
         what = np.full(n * nd, "", dtype=object)
         t_v = np.full(n * nd, np.nan)
-        margin = None
+        margin = pre = post = None
         if self.min_damping is not None:
-            margin = self.damping(sim)
-            for k in np.flatnonzero(~(margin >= self.min_damping)):       # NaN fails too
+            pre = self.damping(sim)
+            ok_pre = pre >= self.min_damping                                # NaN fails too
+            margin = pre.copy()
+            if any(p.checked for p in self.post_points):
+                post = self.post_damping(X, ok_pre)
+                margin[ok_pre] = np.minimum(pre[ok_pre], np.min(post[ok_pre], axis=1))
+            for k in np.flatnonzero(~(margin >= self.min_damping)):
                 b = np.arange(k * nd, (k + 1) * nd)
-                what[b], t_v[b] = "small-signal damping", sim.t
+                what[b] = "small-signal damping" if not ok_pre[k] else "small-signal damping after the disturbance"
+                t_v[b] = sim.t
                 sim.status[b], sim.t_stop[b] = ST_GUIDED, sim.t
         steps = max(1, int(round(self.chunk / self.dt)))
         while sim.t < self.t_end - 1e-9 and np.any(sim.status == ST_OK):
@@ -389,7 +692,7 @@ class GPSOProblem:
                 first[k] = "simulation stopped (" + sim.status_text(int(np.argmax(~ok[k])) + k * nd) + ")"
         self.calls += 1
         self.last = Evaluation(Jsum, feasible, first, np.nanmin(np.where(np.isnan(t_v), np.inf, t_v), axis=1),
-                               time.perf_counter() - t0, margin)
+                               time.perf_counter() - t0, margin, pre, post)
         return self.last
 
     def damping(self, sim) -> np.ndarray:
@@ -527,29 +830,66 @@ def apply_settings(sim, settings: dict, scenarios=None) -> None:
                 sim.set_param(model, idx, f, v, scenarios)
 
 
+def _initial_positions(problem: GPSOProblem, initial) -> tuple:
+    """``(X or None, record)`` of :func:`design`'s ``initial`` argument."""
+    if initial is None:
+        return None, None
+    if isinstance(initial, str):
+        if initial != INITIAL_IN_FORCE:
+            raise ValueError(f"initial: expected None, {INITIAL_IN_FORCE!r} or positions (k, {problem.n_dims}), "
+                             f"got {initial!r}")
+        X, notes = problem.seed_positions([None])
+        what = "the settings in force" + (" (base_settings over the case's own)" if problem.base_settings
+                                          else " (the case's own)")
+    else:
+        try:
+            X, notes, what = np.atleast_2d(np.asarray(initial, dtype=float)), [], "given positions"
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"initial: not an array of numbers ({exc})") from None
+    rec = {"what": what, "x": [[float(v) for v in row] for row in X], "dropped": notes}
+    return (X if len(X) else None), rec
+
+
 def design(problem: GPSOProblem, *, variant: str = "modern", n_particles: int = 50, max_iter: int = 50,
-           stall_iter: int = 10, seed: int = 0, progress: bool = False) -> DesignResult:
-    """Run GPSO on ``problem`` and return the design (also scores the case's own settings)."""
+           stall_iter: int = 10, seed: int = 0, progress: bool = False, initial=None) -> DesignResult:
+    """Run GPSO on ``problem`` and return the design (also scores the case's own settings).
+
+    ``initial``: None (a uniformly drawn swarm), ``"in-force"`` (particle 0 starts at the
+    settings in force, :meth:`GPSOProblem.position`: ``base_settings`` over the case's own; not
+    seeded when the design cannot express them inside its bounds) or positions (k, n_dims) in
+    the units of ``problem.bounds`` (:func:`dgenv.baselines.pso.pso`'s ``initial``). What was
+    seeded is recorded in the result's ``pso["initial"]``.
+    """
     t0 = time.perf_counter()
+    X0, seeded = _initial_positions(problem, initial)
     res = pso(problem, problem.bounds, variant=variant, n_particles=n_particles, max_iter=max_iter,
-              stall_iter=stall_iter, seed=seed, progress=progress)
+              stall_iter=stall_iter, seed=seed, progress=progress, initial=X0)
     ev = problem.evaluate(None)
     damp = lambda e: None if e is None or e.damping is None or not np.isfinite(e.damping[0]) \
         else float(e.damping[0])  # noqa: E731
+    post = lambda e: None if e is None or e.damping_post is None \
+        else [float(v) if np.isfinite(v) else None for v in e.damping_post[0]]  # noqa: E731
     baseline = {"what": "the case's own controller settings" + (" (with base_settings)" if problem.base_settings
                                                                  else ""),
                 "J": float(ev.J[0]) if ev.feasible[0] else None,
                 "feasible": bool(ev.feasible[0]), "violation": ev.violation[0], "damping": damp(ev)}
+    if problem.post_points:
+        baseline["damping_post"] = post(ev)
     best = res.x if res.x is not None else np.full(problem.n_dims, np.nan)
     ev = problem.evaluate(best[None, :]) if res.x is not None else None
     check = {} if problem.min_damping is None else {
         "min_damping": problem.min_damping, "best_damping": damp(ev),
         "damping_band": [problem.damping_band[0], problem.damping_band[1] if math.isfinite(problem.damping_band[1])
                          else None]}
+    if problem.post_points:
+        check.update(post_disturbance=[p.to_dict() for p in problem.post_points], best_damping_post=post(ev))
+    record = res.to_dict()
+    if seeded is not None:
+        record["initial"] = seeded
     return DesignResult(
         case=problem.case.name, names=problem.names, x=[float(v) for v in best], J=float(res.f) if res.feasible else None,
         feasible=bool(res.feasible), settings=settings_of(problem, best) if res.x is not None else {},
         index=problem.index, scenarios=[s.to_dict() for s in problem.scenarios],
         constraints={**problem.constraints.to_dict(), **check,
                      "best_violation": ev.violation[0] if ev else "none feasible"},
-        pso=res.to_dict(), baseline=baseline, wall_s=time.perf_counter() - t0)
+        pso=record, baseline=baseline, wall_s=time.perf_counter() - t0)

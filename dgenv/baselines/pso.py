@@ -34,6 +34,15 @@ positions clipped to the bounds with the offending velocity component zeroed (``
 or reflected with the component reversed (``boundary="reflect"``); it stops when the global best
 has not improved by more than ``ftol * max(1, |J_best|)`` for ``stall_iter`` iterations, or after
 ``max_iter`` generations. See docs/pso.md for why each difference matters.
+
+Seeding (``initial``, both variants): the first ``k`` particles of the initial swarm are put at
+given positions (e.g. the settings in force of a controller design, which are known to be
+feasible); the other ``n_particles - k`` are drawn uniformly as without seeding. The random
+stream is the same as without seeding (the whole swarm is drawn, then the first ``k`` rows are
+replaced), so for one ``seed`` a seeded and an unseeded run start from the same positions but
+those rows (and their velocities are drawn alike; Appendix D's vk follows the seeded positions).
+The seeded positions are scored in the first objective call, so the result is never worse than
+the best feasible seed (strict "<": a later particle must beat it).
 """
 
 from __future__ import annotations
@@ -192,11 +201,41 @@ def _evaluate(objective, X: np.ndarray) -> tuple:
     return np.where(feasible, J, np.inf), int(n - feasible.sum())
 
 
-def _init_swarm(rng, lo, hi, s) -> tuple:
-    """Initial positions uniform in the bounds; velocities uniform in [-vk, vk] (Appendix D)
-    or [-vmax, vmax] (modern). Returns (x, v, velocity limit per dimension)."""
+def _check_initial(initial, lo: np.ndarray, hi: np.ndarray, n_particles: int):
+    """``initial`` as a float array of shape (k, n_dims), 1 <= k <= n_particles, finite and
+    inside ``[lo, hi]`` (None stays None); a 1-D array of n_dims values is one position."""
+    if initial is None:
+        return None
+    try:
+        x0 = np.array(initial, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"initial: not an array of numbers ({exc})") from None
+    d = lo.size
+    if x0.ndim == 1 and x0.size == d:
+        x0 = x0[None, :]
+    if x0.ndim != 2 or x0.shape[1] != d or x0.shape[0] < 1:
+        raise ValueError(f"initial: expected shape (k, {d}) with k >= 1 positions of {d} dimensions, got {x0.shape}")
+    if x0.shape[0] > n_particles:
+        raise ValueError(f"initial: {x0.shape[0]} positions for a swarm of n_particles = {n_particles}")
+    if not np.all(np.isfinite(x0)):
+        rows = sorted(set(np.argwhere(~np.isfinite(x0))[:, 0].tolist()))
+        raise ValueError(f"initial: positions must be finite, not so in rows {rows}")
+    out = (x0 < lo) | (x0 > hi)
+    if out.any():
+        r, c = (int(v) for v in np.argwhere(out)[0])
+        raise ValueError(f"initial: row {r}, dimension {c}: {float(x0[r, c])!r} is outside the bounds "
+                         f"[{float(lo[c])!r}, {float(hi[c])!r}] ({int(out.any(axis=1).sum())} row(s) outside)")
+    return x0
+
+
+def _init_swarm(rng, lo, hi, s, initial=None) -> tuple:
+    """Initial positions uniform in the bounds, the first ``len(initial)`` replaced by
+    ``initial``; velocities uniform in [-vk, vk] (Appendix D, vk from the positions after
+    seeding) or [-vmax, vmax] (modern). Returns (x, v, velocity limit per dimension)."""
     n, d = s["n_particles"], lo.size
     x = lo + (hi - lo) * rng.random((n, d))
+    if initial is not None:
+        x[:len(initial)] = initial
     if s["variant"] == "appendix-d":
         vlim = (x.max(axis=0) - x.min(axis=0)) / n
     else:
@@ -265,7 +304,7 @@ def _stop_reason(t: int, m: int, s: dict) -> str | None:
 def pso(objective, bounds, *, variant: str = "modern", n_particles: int | None = None,
         max_iter: int | None = None, stall_iter: int | None = None, c1: float | None = None,
         c2: float | None = None, ftol: float = 1e-8, boundary: str = "clip", seed: int | None = None,
-        progress: bool = False) -> PSOResult:
+        progress: bool = False, initial=None) -> PSOResult:
     """Minimise ``objective`` over the box ``bounds`` by particle swarm optimisation.
 
     objective: ``f(X) -> J`` or ``(J, feasible)``, X of shape (n_particles, n_dims), called once
@@ -279,14 +318,20 @@ def pso(objective, bounds, *, variant: str = "modern", n_particles: int | None =
     boundary: modern only, "clip" or "reflect".
     seed: non-negative int for ``numpy.random.default_rng``; None draws one (kept in the result).
     progress: show a tqdm bar over generations.
+    initial: None, or positions (k, n_dims) in the units of ``bounds`` (a 1-D array of n_dims
+        values is one position), 1 <= k <= n_particles, finite and inside the bounds: particles
+        0..k-1 of the initial swarm start there, the others are drawn as usual; the result is
+        never worse than the best feasible one (see the module docstring).
     """
     if not callable(objective):
         raise ValueError("objective: must be callable as f(X) -> J")
     lo, hi = _check_bounds(bounds)
     s = _settings(variant, n_particles, max_iter, stall_iter, c1, c2, ftol, boundary)
+    x_init = _check_initial(initial, lo, hi, s["n_particles"])
+    s["n_initial"] = 0 if x_init is None else len(x_init)
     seed = _resolve_seed(seed)
     rng = np.random.default_rng(seed)
-    x, v, vlim = _init_swarm(rng, lo, hi, s)
+    x, v, vlim = _init_swarm(rng, lo, hi, s, x_init)
     s["vlim"] = vlim.tolist()
     J, n_bad = _evaluate(objective, x)
     g = int(np.argmin(J))
