@@ -6,7 +6,11 @@ actions for the parallel env; the vector env's ``action_space.sample()``, whose 
 are ignored as the environments document), episodes reset as they end:
 
 - ``single``: one PettingZoo parallel env, steps per second (one step = all agents act);
-- ``batched``: the vector env with ``num_envs = 64``, env-steps per second (``64`` per call).
+- ``batched``: the vector env with ``num_envs = 64``, env-steps per second (``64`` per call),
+  measured after as many warm-up steps as it measures: the warm-up fills the simulators' caches
+  of reduced networks (one per network condition met: fault, line and breaker states), as a
+  training run of millions of steps has them; ``warmup_env_steps_per_s_cpu`` is the rate over
+  the warm-up itself (the cold start, which builds those networks).
 
 Each figure is given against wall time and against the process's CPU time (``_cpu``): on a
 machine shared with other work the CPU-time figure is the single-core cost. ``kernel_share``
@@ -62,8 +66,11 @@ def _batched(case: str, num_envs: int, steps: int, seed: int) -> dict:
     vec.reset(seed=seed)
     vec.action_space.seed(seed)
     acts = [vec.action_space.sample() for _ in range(64)]
-    for k in range(max(5, steps // 10)):
+    warm = max(5, steps)
+    c0 = time.process_time()
+    for k in range(warm):
         vec.step(acts[k % len(acts)])
+    cold = warm * num_envs / (time.process_time() - c0)
     kernel = [0.0]
     inner = engine.run_serial
 
@@ -87,7 +94,8 @@ def _batched(case: str, num_envs: int, steps: int, seed: int) -> dict:
             e.sim._run = inner
     n = steps * num_envs
     return {"num_envs": num_envs, "steps": steps, "episodes_ended": ended, "env_steps_per_s": n / wall,
-            "env_steps_per_s_cpu": n / cpu, "kernel_share": kernel[0] / wall}
+            "env_steps_per_s_cpu": n / cpu, "kernel_share": kernel[0] / wall, "warmup_steps": warm,
+            "warmup_env_steps_per_s_cpu": cold}
 
 
 def env_bench(json: bool = True, quick: bool = False, cases=CASES, num_envs: int = 64, seed: int = 0) -> dict:

@@ -66,10 +66,9 @@ def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, 
     for b in range(x.shape[0]):
         if skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
             continue
-        c, s, ts = _run_one(x[b], step0, h, nsteps, rec_every, mp[b], ep[b], pp[b], gp[b], cur[b],
-                            sw_t[b], sw_s[b], nsw[b], zpool, vcpool, zopool, vcopool, gonpool, zspool,
-                            zsi, zsp, vmin, omega_limit, rec_delta[b], rec_omega[b], rec_vt[b], rec_pe[b], rec_qe[b],
-                            rec_vbus[b], jacc[b], sc_i[b], sc_v[b], sc_n[b], sc_w[b], sc_o[b], sc_m[b])
+        c, s, ts = _run_one(b, x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
+                            zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
+                            rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, sc_i, sc_v, sc_n, sc_w, sc_o, sc_m)
         cur[b] = c
         if s != ST_OK:
             status[b] = s

@@ -394,10 +394,11 @@ def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_
 
 
 @jit
-def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
+def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts, sw_ss, nsws,
              zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
-             rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, iinj, v, nw, w, out, om0):
-    """Integrate one scenario over ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
+             rec_deltas, rec_omegas, rec_vts, rec_pes, rec_qes, rec_vbuses, jaccs, sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
+    """Integrate scenario ``b`` of the batch arrays (as :func:`run_batch` takes them) over
+    ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
 
     The first RK4 stage of each step is the evaluation at the step's start; records at a
     step boundary reuse it, and only the final record needs an evaluation of its own (the
@@ -406,7 +407,14 @@ def _run_one(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, ns
     caller from one call to the next so that the ZIP solution starts from the last one;
     ``w`` (6, ng, NSTATE), ``out`` (ng, 4), ``om0`` (ng): work arrays. The scenario is running
     at the start; it stops (status != 0, NaN records from then on) when its state diverges.
+    The batch arrays are taken whole and sliced here (a call with 25 array views costs more
+    than the slicing).
     """
+    x, mp, ep, pp, gp, cur = xs[b], mps[b], eps[b], pps[b], gps[b], curs[b]
+    sw_t, sw_s, nsw = sw_ts[b], sw_ss[b], nsws[b]
+    rec_delta, rec_omega, rec_vt, rec_pe, rec_qe = rec_deltas[b], rec_omegas[b], rec_vts[b], rec_pes[b], rec_qes[b]
+    rec_vbus, jacc = rec_vbuses[b], jaccs[b]
+    iinj, v, nw, w, out, om0 = sc_i[b], sc_v[b], sc_n[b], sc_w[b], sc_o[b], sc_m[b]
     ng = x.shape[0]
     nz = zsi.shape[0]
     p = 0
@@ -481,10 +489,9 @@ def run_batch(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, n
     for b in nb.prange(x.shape[0]):
         if skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
             continue
-        c, s, ts = _run_one(x[b], step0, h, nsteps, rec_every, mp[b], ep[b], pp[b], gp[b], cur[b],
-                            sw_t[b], sw_s[b], nsw[b], zpool, vcpool, zopool, vcopool, gonpool, zspool,
-                            zsi, zsp, vmin, omega_limit, rec_delta[b], rec_omega[b], rec_vt[b], rec_pe[b], rec_qe[b],
-                            rec_vbus[b], jacc[b], sc_i[b], sc_v[b], sc_n[b], sc_w[b], sc_o[b], sc_m[b])
+        c, s, ts = _run_one(b, x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
+                            zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
+                            rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, sc_i, sc_v, sc_n, sc_w, sc_o, sc_m)
         cur[b] = c
         if s != ST_OK:
             status[b] = s
