@@ -386,3 +386,54 @@ def base_masks(idx, alive, connected, K, allow_reconnect, mask):
                     mask[b, a, j] = 1
                 if connected[b, a]:
                     mask[b, a, K + 1] = 1
+
+
+@_jit
+def reset_rows(idx, k0, steps, done, alive, connected, les, setting, off_since, j_prev, j_lca, collapse_t, freq_t,
+               under, over, angle, sep_deg):
+    """An episode's start for the slots ``idx`` (``core.reset_slots``): counters and flags back to
+    their initial values, every agent alive, connected, on setting ``k0``."""
+    for i in range(idx.shape[0]):
+        b = idx[i]
+        steps[b] = 0
+        done[b] = False
+        sep_deg[b] = 0.0
+        for a in range(alive.shape[1]):
+            alive[b, a] = True
+            connected[b, a] = True
+            les[b, a] = False
+            setting[b, a] = k0
+            off_since[b, a] = 0.0
+            j_prev[b, a] = 0.0
+            j_lca[b, a] = 0.0
+            collapse_t[b, a] = 0.0
+            freq_t[b, a] = 0.0
+            angle[b, a] = 0.0
+            under[b, a] = 0.0
+            over[b, a] = 0.0
+
+
+@_jit
+def write_pss_settings(pss, bs, slots, table, k):
+    """``pss[bs[i], slots[a], :] = table[a, k[i, a]]`` wherever ``k[i, a] >= 0`` (a setting change;
+    -1 keeps the one in force): the discrete action of stabiliser agents, all at once."""
+    for i in range(bs.shape[0]):
+        for a in range(slots.shape[0]):
+            if k[i, a] >= 0:
+                pss[bs[i], slots[a], :] = table[a, k[i, a]]
+
+
+@_jit
+def apply_switching(idx, disc, reco, connected, off_since, les, steps, control_interval):
+    """Breaker actions of the stepped slots ``idx``: ``disc`` opens (the agent's LES is raised
+    and its disconnection time, s, recorded), ``reco`` closes (the LES cleared)."""
+    for i in range(idx.shape[0]):
+        b = idx[i]
+        for a in range(connected.shape[1]):
+            if disc[b, a]:
+                connected[b, a] = False
+                off_since[b, a] = steps[b] * control_interval
+                les[b, a] = True
+            if reco[b, a]:
+                connected[b, a] = True
+                les[b, a] = False

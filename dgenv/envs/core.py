@@ -424,26 +424,14 @@ class EpisodeCore:
                     e.sim.add_actions(known[1], scenarios=group, t0=t0)
             idx = np.array(bs)
             self.win[idx] = e.init[None, :, :, None].transpose(0, 2, 1, 3)
-        idx = np.array(slots)
-        self.steps[idx] = 0
-        self.done[idx] = False
-        self.alive[idx] = True
-        self.connected[idx] = True
-        self.les[idx] = False
-        self.off_since[idx] = 0.0
-        self.j_prev[idx] = 0.0
-        self.j_lca[idx] = 0.0
-        self.collapse_t[idx] = 0.0
-        self.freq_t[idx] = 0.0
-        self.under[idx] = 0.0
-        self.over[idx] = 0.0
-        self.angle[idx] = 0.0
-        self.sep_deg[idx] = 0.0
+        idx = np.array(slots, dtype=np.int64)
+        k0 = cfg.initial_setting
+        _fast.reset_rows(idx, k0, self.steps, self.done, self.alive, self.connected, self.les, self.setting,
+                         self.off_since, self.j_prev, self.j_lca, self.collapse_t, self.freq_t, self.under,
+                         self.over, self.angle, self.sep_deg)
         for b in slots:
             self.verdict[b] = VERDICT_RUNNING
             self.status_text[b] = "ok"
-        k0 = cfg.initial_setting
-        self.setting[idx] = k0
         for e, bs in by_entry.values():
             bs = np.array(bs)
             if self.discrete:
@@ -469,10 +457,8 @@ class EpisodeCore:
         """Write setting ``k[i, a]`` (>= 0) of agent ``a`` into scenario ``bs[i]`` of ``e``."""
         sim = e.sim
         if self._pss_table is not None:
-            g = self.machine_slots
-            cur = sim.pss[bs[:, None], g[None, :]]
-            new = self._pss_table[np.arange(self.A)[None, :], np.maximum(k, 0)]
-            sim.pss[bs[:, None], g[None, :]] = np.where((k >= 0)[:, :, None], new, cur)
+            _fast.write_pss_settings(sim.pss, np.asarray(bs, dtype=np.int64), self.machine_slots, self._pss_table,
+                                     np.asarray(k, dtype=np.int64))
             return
         for a in range(self.A):
             sel = k[:, a] >= 0
@@ -623,10 +609,8 @@ class EpisodeCore:
                         e.sim.set_online(self.agents[a], True, scenarios=on)
         live = self.alive.copy()
         if switching:
-            self.connected[sel] = (self.connected[sel] & ~disc[sel]) | reco[sel]
-            t_now = self.steps * cfg.control_interval
-            self.off_since[sel] = np.where(disc[sel], t_now[sel, None], self.off_since[sel])
-            self.les[sel] = (self.les[sel] | disc[sel]) & ~reco[sel]
+            _fast.apply_switching(idx, disc, reco, self.connected, self.off_since, self.les, self.steps,
+                                  cfg.control_interval)
         reward = np.zeros((n, A))
         term = np.zeros((n, A), dtype=bool)
         trunc = np.zeros((n, A), dtype=bool)

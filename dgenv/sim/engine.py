@@ -75,6 +75,26 @@ def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, 
             t_stop[b] = ts
 
 
+@jit
+def _reset_rows(b, x, x0, mach, mach0, exc, exc0, pss, pss0, gov, gov0, status, t_stop, j_speed, iinj, nw, cur, k0):
+    """:meth:`Simulator.reset` of the scenarios ``b`` in one compiled pass: states and parameter
+    rows back to the system's, status and stop time cleared, ``j_speed`` zeroed, the network
+    scratch invalidated (the ZIP solution starts afresh), network condition ``k0``."""
+    for i in range(b.shape[0]):
+        r = b[i]
+        x[r] = x0
+        mach[r] = mach0
+        exc[r] = exc0
+        pss[r] = pss0
+        gov[r] = gov0
+        status[r] = ST_OK
+        t_stop[r] = np.nan
+        j_speed[r] = 0.0
+        iinj[r] = 0.0
+        nw[r] = 0.0
+        cur[r] = k0
+
+
 def _fastest_rate(system) -> float:
     """Largest eigenvalue magnitude (1/s) of the linearisation at the initial point."""
     z, vc, _, _, gon, zscale = system.reduce(system.initial_condition())
@@ -376,20 +396,15 @@ class Simulator:
         """
         sys_ = self.system
         b = self._scenarios(scenarios)
-        self.x[b] = sys_.x0
-        self.mach[b], self.exc[b], self.pss[b], self.gov[b] = sys_.mach, sys_.exc, sys_.pss, sys_.gov
-        self.status[b] = ST_OK
-        self.t_stop[b] = np.nan
-        self.j_speed[b] = 0.0
-        self._work[0][b] = 0.0        # the ZIP solution starts afresh: same episode, same bits
-        self._work[2][b] = 0.0
         c0 = self._cond0
         k0 = self._pool_id(c0)
+        # the ZIP solution starts afresh too (its scratch zeroed): same episode, same bits
+        _reset_rows(b, self.x, sys_.x0, self.mach, sys_.mach, self.exc, sys_.exc, self.pss, sys_.pss, self.gov,
+                    sys_.gov, self.status, self.t_stop, self.j_speed, self._work[0], self._work[2], self._cur, k0)
         for i in b.tolist():
             self._cond[i] = c0
             self._cond_k[i] = k0
             self._pending[i] = []
-        self._cur[b] = k0
         if scenarios is None:
             self._step = 0
             self._chunks = []
