@@ -1,8 +1,11 @@
 """The compiled inner loop: network solution, device equations and RK4 steps for a batch.
 
 Integration method: classical fixed-step fourth-order Runge-Kutta on the state equations,
-with the (linear) network solved exactly at every stage (a partitioned explicit scheme, as
-PST's modified-Euler scheme but fourth order). Limits: anti-windup states stop integrating
+with the network solved at every stage (a partitioned explicit scheme, as PST's
+modified-Euler scheme but fourth order): exactly where it is linear, by chord and Newton
+iterations on the load-bus voltages where ZIP loads draw constant current or power
+(:func:`_solve_zip`; its scratch, with the last Jacobian's inverse, is kept per scenario by
+the caller, :func:`work_arrays`). Limits: anti-windup states stop integrating
 outward at a limit and are clamped after each step. Discrete events land exactly on their
 times: a step that contains one is split there. Scenarios run in parallel (``prange``), each
 with its own parameters, network conditions and event schedule.
@@ -403,12 +406,12 @@ def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts
     The first RK4 stage of each step is the evaluation at the step's start; records at a
     step boundary reuse it, and only the final record needs an evaluation of its own (the
     network and outputs, without the derivatives).
-    ``iinj``, ``v``, ``nw``: the scenario's network scratch (:func:`zip_scratch`), kept by the
-    caller from one call to the next so that the ZIP solution starts from the last one;
-    ``w`` (6, ng, NSTATE), ``out`` (ng, 4), ``om0`` (ng): work arrays. The scenario is running
-    at the start; it stops (status != 0, NaN records from then on) when its state diverges.
-    The batch arrays are taken whole and sliced here (a call with 25 array views costs more
-    than the slicing).
+    ``sc_i``, ``sc_v``, ``sc_n``: the network scratch of every scenario (:func:`zip_scratch`'s
+    ``iinj``, ``v``, ``nw``), kept by the caller from one call to the next so that the ZIP
+    solution starts from the last one; ``sc_w``, ``sc_o``, ``sc_m``: work arrays
+    (:func:`work_arrays`). The scenario is running at the start; it stops (status != 0, NaN
+    records from then on) when its state diverges. The batch arrays are passed whole and
+    sliced here rather than by the caller (fewer arguments per call).
     """
     x, mp, ep, pp, gp, cur = xs[b], mps[b], eps[b], pps[b], gps[b], curs[b]
     sw_t, sw_s, nsw = sw_ts[b], sw_ss[b], nsws[b]
