@@ -194,6 +194,25 @@ def test_a_fault_that_islands_a_dg_is_checked_before_the_disturbance_only():
     assert GPSOProblem(reclosed, [PSSDesign("MT3", form="3")], min_damping=0.05).post_points == []
 
 
+def test_a_lost_load_is_checked_at_the_equilibrium_without_it():
+    """Code 5 at bus 2 (the feeder's largest load, 210 kW, not restored): the post-disturbance
+    point is the equilibrium with that load gone, not the pre-disturbance one; a restored load
+    leaves nothing to check after the disturbance."""
+    designs = [PSSDesign(g, form="3") for g in GENS]
+    lost = Scenario("l", "ieee37_3mt", (Disturbance("load_loss", 0.1, None, a=2),))
+    p = GPSOProblem(lost, designs, min_damping=0.05)
+    (point,) = p.post_points
+    assert point.checked and point.lines_opened == () and point.loads_changed == ((2, 0.0),)
+    assert point.residual < 1e-9 and point.reason == ""
+    assert point.to_dict()["loads_changed"] == [[2, 0.0]]
+    assert np.abs(point.x - p.system.x0).max() > 1e-4                   # the machines settle elsewhere
+    ev = p.evaluate(np.array([OWN_3MT]))
+    assert ev.damping_post.shape == (1, 1) and ev.damping_post[0, 0] > 0.05 and ev.feasible[0]
+    assert ev.damping[0] == min(ev.damping_pre[0], ev.damping_post[0, 0])
+    back = Scenario("b", "ieee37_3mt", (Disturbance("load_loss", 0.1, 0.3, a=2),))
+    assert GPSOProblem(back, designs, min_damping=0.05).post_points == []
+
+
 def test_positions_invert_the_settings_and_seeding_starts_from_the_settings_in_force():
     three = GPSOProblem(scn(4, 5, 0.22), [PSSDesign(g, form="3") for g in GENS])
     assert three.position() == pytest.approx(OWN_3MT)                  # KS 1, T1/T2 = 4, 1/(T2 sqrt 4) = 10

@@ -20,8 +20,8 @@ Pieces:
   with ``min_damping`` it also rejects, before simulating them, the particles whose linearised
   system at the operating point has a mode damped less than that (a sustained oscillation the
   index over the short design run and the envelopes do not see; docs/gpso.md), and, for a
-  disturbance that leaves a line open, also at the post-disturbance operating point
-  (:class:`PostDisturbancePoint`);
+  disturbance that leaves the network changed (a line open, a load lost, a machine tripped),
+  also at the post-disturbance operating point (:class:`PostDisturbancePoint`);
 - :func:`design`: runs PSO on a problem and returns a :class:`DesignResult` (settings, J, the
   constraint record, convergence history), written as JSON by :meth:`DesignResult.save`; with
   ``initial`` the swarm starts from given positions, e.g. the settings in force
@@ -292,11 +292,14 @@ class Evaluation:
 class PostDisturbancePoint:
     """The operating point after a scenario's disturbances, for the small-signal check.
 
-    A scenario whose events leave the network different from the pre-disturbance one in its
-    lines (a fault cleared by opening its line, a line lost and not reclosed) settles, if at
-    all, at another equilibrium. ``scenario``: index into ``GPSOProblem.scenarios`` (``scenario_id``
-    its id); ``lines_opened`` / ``lines_closed``: case idx of the lines whose state differs at
-    the end; ``events``: simulator events at t = 0 s that put a fresh Simulator into the final
+    A scenario whose events leave the network different from the pre-disturbance one (a fault
+    cleared by opening its line, a line lost and not reclosed, a load lost or stepped and not
+    restored, a machine tripped) settles, if at all, at another equilibrium. ``scenario``: index
+    into ``GPSOProblem.scenarios`` (``scenario_id`` its id); ``lines_opened`` / ``lines_closed``:
+    case idx of the lines whose state differs at the end; ``loads_changed``: ``(bus idx, load
+    scale)`` of the buses whose load multiplier differs at the end (0 for a lost load);
+    ``machines_switched``: ``(machine idx, online)`` of the machines whose connection differs;
+    ``events``: simulator events at t = 0 s that put a fresh Simulator into the final
     network condition (lines, load scales, machine connections); ``x``: the equilibrium there,
     (ng, NSTATE), found by Newton's method from the pre-disturbance state with the controllers'
     references unchanged (None when it is not checked); ``residual``: its max |dx/dt| / scale
@@ -311,6 +314,8 @@ class PostDisturbancePoint:
     lines_opened: tuple
     lines_closed: tuple
     events: tuple
+    loads_changed: tuple = ()
+    machines_switched: tuple = ()
     x: np.ndarray = None
     residual: float = math.nan
     iterations: int = 0
@@ -322,7 +327,8 @@ class PostDisturbancePoint:
 
     def to_dict(self) -> dict:
         return {"scenario": self.scenario_id, "lines_opened": list(self.lines_opened),
-                "lines_closed": list(self.lines_closed), "checked": self.checked,
+                "lines_closed": list(self.lines_closed), "loads_changed": [list(p) for p in self.loads_changed],
+                "machines_switched": [list(p) for p in self.machines_switched], "checked": self.checked,
                 "residual": float(self.residual) if math.isfinite(self.residual) else None,
                 "iterations": self.iterations, "reason": self.reason}
 
@@ -422,7 +428,8 @@ class GPSOProblem:
     simulated. ``damping_band``: the frequencies (Hz) of the oscillatory modes checked
     (default every one; real modes always count). About 1 ms per particle on the feeders.
     ``post_disturbance`` (default True, with ``min_damping`` only): for every scenario that
-    leaves a line open (a fault cleared by opening its line, a lost line), each particle that
+    leaves the network changed (a fault cleared by opening its line, a lost line, a lost load
+    not restored, a tripped machine), each particle that
     passes at the pre-disturbance point is also linearised at the post-disturbance equilibrium
     (:class:`PostDisturbancePoint`, listed in :attr:`post_points`) and must pass there too
     (violation "small-signal damping after the disturbance"). A point the network cannot have
@@ -489,20 +496,27 @@ class GPSOProblem:
         self.last = None
 
     def _post_points(self) -> list:
-        """:class:`PostDisturbancePoint` of every scenario whose events leave its lines switched."""
+        """:class:`PostDisturbancePoint` of every scenario whose events leave its network changed
+        (lines, loads or machine connections; faults are always cleared by the end)."""
         out = []
         sys_, net = self.system, self.system.net
         c0 = sys_.initial_condition()
         for j, scn in enumerate(self.scenarios):
             cond = final_condition(sys_, scn)
-            if cond.line_on == c0.line_on:
+            if (cond.line_on, cond.load_scale, cond.gen_on) == (c0.line_on, c0.load_scale, c0.gen_on):
                 continue
             pairs = list(enumerate(zip(cond.line_on, c0.line_on)))
             opened = tuple(net.line_ids[k] for k, (on, was) in pairs if was and not on)
             closed = tuple(net.line_ids[k] for k, (on, was) in pairs if on and not was)
-            point = PostDisturbancePoint(j, scn.id, opened, closed, _condition_events(sys_, cond))
-            what = ("opening line " + ", ".join(map(str, opened)) if opened
-                    else "closing line " + ", ".join(map(str, closed)))
+            loads = tuple((net.bus_ids[i], float(sc)) for i, (sc, was) in enumerate(zip(cond.load_scale, c0.load_scale))
+                          if sc != was)
+            gens = tuple((sys_.gen_ids[g], bool(on)) for g, (on, was) in enumerate(zip(cond.gen_on, c0.gen_on))
+                         if on != was)
+            point = PostDisturbancePoint(j, scn.id, opened, closed, _condition_events(sys_, cond), loads, gens)
+            what = " and ".join([f"opening line {', '.join(map(str, opened))}"] * bool(opened)
+                                + [f"closing line {', '.join(map(str, closed))}"] * bool(closed)
+                                + [f"the load at bus {b} scaled to {sc:g}" for b, sc in loads]
+                                + [f"{'connecting' if on else 'tripping'} {g}" for g, on in gens])
             why = _islanded(sys_, cond)
             if why:
                 point.reason = f"{what} {why}: no post-disturbance equilibrium; checked before the disturbance only"
