@@ -52,6 +52,48 @@ def test_incremental_advance_equals_one_run(cases):
     np.testing.assert_allclose(ta.delta, tb.delta, atol=1e-12, rtol=0)
 
 
+def test_incremental_advance_with_zip_loads_agrees_to_the_solver_tolerance(cases):
+    """The ship's ZIP loads are solved iteratively from the last solution: 20 ms calls and one
+    run differ only by the solver's tolerance (a call's closing record solves the network once
+    more), not bit for bit as on the linear feeders."""
+    case = cases("aens")
+    runs = []
+    for chunked in (False, True):
+        sim = Simulator(case, record="gens", parallel=False)
+        sim.add_events([Fault(sim.system.net.bus_ids[3], 0.1, 0.12)])
+        if chunked:
+            for _ in range(50):
+                sim.advance(0.02)
+            runs.append(sim.trajectory())
+        else:
+            runs.append(sim.run(1.0))
+    assert np.abs(runs[0].omega - 1.0).max() > 1e-3                  # the fault does shake the ship
+    np.testing.assert_allclose(runs[0].omega, runs[1].omega, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(runs[0].vt, runs[1].vt, atol=1e-9, rtol=0)
+
+
+def test_add_actions_equals_add_events_and_checks_its_input(cases):
+    case = cases("ieee37_3mt")
+    a = Simulator(case, record="gens")
+    b = Simulator(case, record="gens")
+    a.advance(0.1)
+    b.advance(0.1)
+    events = line_fault(a.system.net, 8, 9, 0.15, 0.27, "trip")
+    a.add_events(events)
+    rel = sorted(((t - 0.1, act) for ev in events for t, act in ev.actions()), key=lambda p: p[0])
+    b.add_actions(rel, t0=0.1)
+    np.testing.assert_array_equal(a.run(1.0).delta, b.run(1.0).delta)
+    c = Simulator(case)
+    c.advance(0.1)
+    with pytest.raises(ValueError, match="sorted"):
+        c.add_actions([(0.2, ("fault_off", 5)), (0.1, ("fault_on", 5, 0.0, 0.0, 0))])
+    with pytest.raises(ValueError, match="past"):
+        c.add_actions([(0.05, ("fault_on", 5, 0.0, 0.0, 0))])
+    with pytest.raises(ValueError, match="bus 99"):
+        c.add_actions([(0.1, ("fault_on", 99, 0.0, 0.0, 0))], t0=0.1)
+    assert all(p == [] for p in c._pending)                             # nothing half-queued
+
+
 def test_parameters_change_between_advances(cases):
     case = cases("ieee37_3mt")
     sim = Simulator(case, batch=2, record="gens")
