@@ -12,7 +12,6 @@ load than they can carry, whose frequency then falls), one still stable at the l
 
 from __future__ import annotations
 
-import numpy as np
 from tqdm import tqdm
 
 from .metrics import critical_clearing_time, verdict

@@ -9,7 +9,6 @@ which tests/test_powerflow.py checks against the textbook and ANDES.
 """
 
 import numpy as np
-import pytest
 from scipy.integrate import solve_ivp
 
 from dgenv.metrics import critical_clearing_time

@@ -125,7 +125,7 @@ def _findings(results, ccts) -> str:
                  "models a fault this short does not destabilise the MT, whatever its PSS. PAT's crash in condition 1 "
                  "comes from its fuel-cell reconnection; here an unsynchronised reclosure after so "
                  "short a fault finds the inverter's fixed angle still close to the bus angle.")
-    r1, r3 = by[("near bus 4", "trip", 1)], by[("near bus 4", "trip", 3)]
+    r3 = by[("near bus 4", "trip", 3)]
     lines.append(f"- Fault near bus 4, `trip`: opening line 4-5 islands both DGs with the load "
                  f"downstream of bus 5. The SOFC inverter is a voltage source on a fixed 60 Hz "
                  f"reference, so it forms the island and the island survives ({r3['verdict']} in "
