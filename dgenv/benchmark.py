@@ -34,7 +34,11 @@ Policies (``--policies``, comma separated):
 
 The discrete policies run in ``make_parallel(case, scenarios=..., agent_death=False)`` with
 every other option at its default (the options the shipped PPO was trained with); a learned
-model whose observation or action space differs raises ``ValueError``.
+model whose observation or action space differs raises ``ValueError``. ``--failure-shared``
+(``run_benchmark(failure_shared=True)``) builds every environment, the MAS's included, with the
+cooperative failure penalty (``failure_shared=True, agent_death=False``; ``dgenv.envs.reward``):
+only the ``reward`` / ``return`` columns change (a failure also charges the DGs that tripped
+before it); every other metric is independent of the reward, and the episodes are the same.
 
 Metrics per episode (``per_episode.csv``) and per policy (``benchmark.csv``):
 
@@ -470,9 +474,11 @@ def _plot(summary: list, path: Path, title: str) -> None:
     os.replace(tmp, path)
 
 
-def _report(env_name, case, set_name, n, seed, summary) -> str:
+def _report(env_name, case, set_name, n, seed, summary, failure_shared=False) -> str:
+    shared = (" Reward with the cooperative failure penalty (`failure_shared=True`: a failure charges every DG "
+              "of the episode)." if failure_shared else "")
     return (f"# Benchmark: {env_name} on the `{set_name}` set\n\n"
-            f"Case `{case}`, {n} scenarios (the same for every policy), seed {seed}.\n\n"
+            f"Case `{case}`, {n} scenarios (the same for every policy), seed {seed}.{shared}\n\n"
             + markdown_table(summary)
             + "\nDefinitions (`dgenv/benchmark.py`): J_LCA is summed over the DGs and stops accumulating when an "
               "episode fails, so read it with the stable share; interval of J_LCA: percentile bootstrap of the "
@@ -482,13 +488,15 @@ def _report(env_name, case, set_name, n, seed, summary) -> str:
 
 
 def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "test", out_dir=None, n: int = None,
-                  seed: int = 0, progress: bool = True, torch_threads: int = 1) -> dict:
+                  seed: int = 0, progress: bool = True, torch_threads: int = 1, failure_shared: bool = False) -> dict:
     """Run every policy of ``policies`` on the scenarios of frozen set ``scenarios`` of the case of
     ``env_name`` (a case, module name or Gymnasium id; ``n``: the first ``n`` scenarios only);
     write ``out_dir``'s CSV files, report and plot (when ``out_dir`` is given). ``torch_threads``:
     torch's intra-op threads during the run (restored afterwards; None leaves them), 1 by default
     because the learned policies' and the MAS classifiers' small networks run several times
-    slower with more threads on a busy machine.
+    slower with more threads on a busy machine. ``failure_shared``: build the environments with
+    the cooperative failure penalty (``failure_shared=True, agent_death=False``; only the reward
+    changes).
 
     Returns ``{"summary": [per-policy rows], "episodes": [per-episode rows], "scenarios": [ids],
     "files": {name: path}}``. ``ValueError`` names a bad policy, set or ``n``.
@@ -498,6 +506,9 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
 
     names = parse_policies(policies)
     case = info_for(env_name).case
+    if not isinstance(failure_shared, (bool, np.bool_)):
+        raise ValueError(f"failure_shared: must be True or False, got {failure_shared!r}")
+    shared = {"failure_shared": True, "agent_death": False} if failure_shared else {}
     if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
         raise ValueError(f"n: must be a positive integer or None, got {n!r}")
     scns = list(get_set(scenarios, case))
@@ -512,9 +523,9 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
             if key == "mas":
                 from agents_reference import mas_env
 
-                envs[key] = mas_env(case, scns)
+                envs[key] = mas_env(case, scns, **shared)
             else:
-                envs[key] = make_parallel(case, scenarios=scns, agent_death=False, action_mode=key)
+                envs[key] = make_parallel(case, scenarios=scns, action_mode=key, **{"agent_death": False, **shared})
         return envs[key]
 
     import torch
@@ -549,7 +560,8 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
                  "report.md": out / "report.md", "benchmark.png": out / "benchmark.png"}
         _write_csv(files["benchmark.csv"], SUMMARY_FIELDS, summary)
         _write_csv(files["per_episode.csv"], EPISODE_FIELDS, episodes)
-        write_text_atomic(files["report.md"], _report(env_name, case, scenarios, len(scns), seed, summary))
+        write_text_atomic(files["report.md"], _report(env_name, case, scenarios, len(scns), seed, summary,
+                                                    bool(failure_shared)))
         _plot(summary, files["benchmark.png"], f"{case}, {scenarios} set, {len(scns)} scenarios")
         result["files"] = {k: str(v) for k, v in files.items()}
     return result
@@ -557,14 +569,16 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
 
 def cmd_benchmark(args) -> int:
     """The ``dgenv benchmark`` command (see :func:`add_cli`)."""
-    res = run_benchmark(args.env, args.policies, args.scenarios, args.out, args.n, args.seed, not args.quiet)
+    res = run_benchmark(args.env, args.policies, args.scenarios, args.out, args.n, args.seed, not args.quiet,
+                        failure_shared=args.failure_shared)
     print(markdown_table(res["summary"]), end="")
     print(f"wrote {res['files']['report.md']}")
     return 0
 
 
 def add_cli(sub) -> None:
-    """Register ``dgenv benchmark ENV --policies ... --scenarios SET --out DIR [--n N] [--seed S]``."""
+    """Register ``dgenv benchmark ENV --policies ... --scenarios SET --out DIR [--n N] [--seed S]
+    [--failure-shared]``."""
     p = sub.add_parser("benchmark", help="run policies on the same frozen scenarios; CSV, markdown table, plot")
     p.add_argument("env", help="environment: case, module (ieee37_3mt_v0) or Gymnasium id")
     p.add_argument("--policies", default=DEFAULT_POLICIES,
@@ -574,4 +588,7 @@ def add_cli(sub) -> None:
     p.add_argument("--n", type=int, default=None, help="only the first N scenarios of the set")
     p.add_argument("--seed", type=int, default=0, help="seed of the random policy, env resets and bootstrap")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--failure-shared", dest="failure_shared", action="store_true",
+                   help="environments with the cooperative failure penalty (failure_shared=True, agent_death=False): "
+                        "a failure charges every DG of the episode; only the reward/return change")
     p.set_defaults(func=cmd_benchmark)

@@ -102,3 +102,22 @@ def test_wilson_interval():
     lo, hi = wilson_ci(5, 10)
     assert lo < 0.5 < hi and lo == pytest.approx(1 - hi)
     assert wilson_ci(0, 4)[0] == 0.0
+
+
+def test_failure_shared_changes_only_the_reward():
+    """``failure_shared``: the same episodes and metrics; a failure also charges the DGs that
+    tripped before it, so the reward only falls, by at most ``w_instability`` per DG."""
+    pols = "fixed-pss,random"
+    base = run_benchmark("aens_v0", pols, "test", None, n=4, seed=3, progress=False)
+    shared = run_benchmark("aens_v0", pols, "test", None, n=4, seed=3, progress=False, failure_shared=True)
+    lower = 0
+    for x, y in zip(base["episodes"], shared["episodes"]):
+        assert {k: v for k, v in x.items() if k not in ("reward", "decision_ms")} == \
+               {k: v for k, v in y.items() if k not in ("reward", "decision_ms")}
+        if x["les"] == 0:
+            assert y["reward"] == x["reward"]
+        assert x["reward"] - 10.0 * x["n_dgs"] - 1e-9 <= y["reward"] <= x["reward"]
+        lower += y["reward"] < x["reward"] - 1.0
+    assert lower >= 1                  # the random policy trips one generator, then the other (a blackout)
+    with pytest.raises(ValueError, match="failure_shared"):
+        run_benchmark("aens_v0", "fixed-pss", "test", None, n=1, progress=False, failure_shared="yes")

@@ -336,3 +336,62 @@ def test_the_ships_speed_weight_is_its_own_and_an_explicit_one_wins():
     assert aens_v0.parallel_env(w_speed=5e3).core.cfg.weights.w_speed == 5e3
     with pytest.raises(ValueError, match="w_speed"):
         aens_v0.parallel_env(w_speed=-1.0)
+
+
+def _sums(env, policy, options=None):
+    """Play one episode; return (per-agent reward sums, per-agent reward of the last step, infos)."""
+    _, rew_list, infos = _run(env, policy, options=options)
+    total = {a: sum(r.get(a, 0.0) for r in rew_list) for a in env.possible_agents}
+    return total, rew_list[-1], infos
+
+
+def test_failure_shared_charges_a_failure_to_the_agents_that_tripped_before_it():
+    """One DG trips at the first interval, the rest lose synchronism later: by default only the
+    connected ones pay ``w_instability``; with ``failure_shared`` the tripped one pays it too."""
+    scn = Scenario("long", "ieee37_3mt", (fault(4, 5, 0.1, 0.4, mode="keep"),))
+    trip = 6                                          # Discrete(K + 2) with K = 5: K + 1 disconnects
+
+    def policy(k, env, infos):
+        return {a: (trip if (k == 0 and a == "MT1") else 0) for a in env.agents}
+
+    base = ieee37_3mt_v0.parallel_env(scenarios=[scn], agent_death=False)
+    shared = ieee37_3mt_v0.parallel_env(scenarios=[scn], agent_death=False, failure_shared=True)
+    tot0, last0, inf0 = _sums(base, policy)
+    tot1, last1, inf1 = _sums(shared, policy)
+    w = base.core.cfg.weights.w_instability
+    assert inf0["MT2"]["verdict"] == inf1["MT2"]["verdict"] == "loss of synchronism"
+    assert inf0["MT1"]["t"] == inf1["MT1"]["t"] > 0.1 and not inf0["MT1"]["connected"]
+    assert last0["MT1"] == 0.0 and last1["MT1"] == pytest.approx(-w)       # the tripped DG
+    for a in ("MT2", "MT3"):                                                # the connected ones
+        assert last0[a] <= -w and last1[a] == last0[a]
+        assert tot1[a] == tot0[a]
+    assert tot1["MT1"] == pytest.approx(tot0["MT1"] - w)
+    # the ship: one generator trips, the other's later trip blacks the system out
+    env0 = aens_v0.parallel_env(agent_death=False)
+    env1 = aens_v0.parallel_env(agent_death=False, failure_shared=True)
+    a, b = env0.possible_agents
+    out = []
+    for env in (env0, env1):
+        env.reset(seed=0)
+        env.step({a: trip, b: 0})
+        _, rew, term, _, infos = env.step({a: 0, b: trip})
+        assert all(term.values()) and infos[b]["verdict"] == "voltage collapse"
+        out.append(rew)
+    w = env0.core.cfg.weights.w_instability
+    assert out[0][a] == 0.0 and out[1][a] == pytest.approx(-w)
+    assert out[1][b] == out[0][b] <= -w
+    # a stable episode is unchanged
+    tot0, _, _ = _sums(ieee37_3mt_v0.parallel_env(agent_death=False), lambda k, e, i: {x: 0 for x in e.agents},
+                       options={"scenario": 0})
+    tot1, _, _ = _sums(ieee37_3mt_v0.parallel_env(agent_death=False, failure_shared=True),
+                       lambda k, e, i: {x: 0 for x in e.agents}, options={"scenario": 0})
+    assert tot0 == tot1
+
+
+def test_failure_shared_needs_agents_that_stay():
+    with pytest.raises(ValueError, match="failure_shared.*agent_death=False"):
+        ieee37_3mt_v0.parallel_env(failure_shared=True)
+    with pytest.raises(ValueError, match="failure_shared: must be True or False"):
+        ieee37_3mt_v0.parallel_env(agent_death=False, failure_shared="yes")
+    assert ieee37_3mt_v0.parallel_env().core.cfg.failure_shared is False
+    assert ieee37_3mt_v0.parallel_env(allow_reconnect=True, failure_shared=True).core.cfg.failure_shared

@@ -85,3 +85,14 @@ def test_the_disconnect_bias_lowers_the_initial_disconnect_probability():
     assert p1 < p0 / 50                                   # e^-5 ~ 1/148 of the odds
     with pytest.raises(ValueError, match="disconnect-bias"):
         _bias_disconnect(model, 1, float("nan"))
+
+
+def test_failure_shared_flag_reaches_the_environment(tmp_path):
+    from train import ppo_shared
+
+    argv = ["--env", "aens_v0", "--steps", "600", "--seed", "2", "--n-envs", "1", "--eval-every", "600",
+            "--eval-n", "1", "--checkpoint-every", "600", "--failure-shared", "--out", str(tmp_path), "--quiet"]
+    meta = ppo_shared.main(argv)
+    assert meta["env_options"] == {"scenarios": "train", "agent_death": False, "action_mode": "discrete",
+                                   "failure_shared": True}
+    assert "--failure-shared" in meta["command"]

@@ -23,6 +23,11 @@ and ``env_options`` (options of the environment, ``docs/environments.md``); comm
 win over the file. Seeding: ``stable_baselines3.common.utils.set_random_seed(seed)`` (Python,
 NumPy, torch) and the vector env reset with ``seed`` (copy ``i`` draws its scenarios from
 ``seed + i``); SB3's own ``seed=`` is not used (SuperSuit's ``ConcatVecEnv`` has no ``seed``).
+
+``--failure-shared`` trains (and evaluates) with the cooperative failure penalty: the
+environment option ``failure_shared=True`` (``dgenv.envs.reward``), under which a failure charges
+``w_instability`` to every agent of the episode, tripped ones included; it is recorded in
+``policy.json``'s ``env_options``.
 """
 
 from __future__ import annotations
@@ -63,6 +68,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--disconnect-bias", dest="disconnect_bias", type=float, default=0.0,
                         help="added to the initial logit of the disconnect action (e.g. -5: picked about "
                              "1/1000 of the time at first instead of 1/7); 0 leaves PPO's initialisation")
+    parser.add_argument("--failure-shared", dest="failure_shared", action="store_true",
+                        help="cooperative failure penalty: a failure charges w_instability to every agent of "
+                             "the episode, tripped ones included (environment option failure_shared=True; "
+                             "training and evaluation; the script already uses agent_death=False)")
     args = parser.parse_args(argv)
     config = load_config(args.config, "ppo")
     run = merge(args, config, DEFAULTS)
@@ -72,6 +81,8 @@ def main(argv=None) -> dict:
     if clash:
         raise ValueError(f"--config: env_options {clash} are fixed by this script ({FIXED_ENV_OPTIONS})")
     env_options = {**FIXED_ENV_OPTIONS, **user_env}
+    if args.failure_shared:
+        env_options["failure_shared"] = True
 
     import supersuit as ss
     from stable_baselines3 import PPO

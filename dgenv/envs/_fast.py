@@ -63,7 +63,8 @@ def post_step(idx, vt, om, pe, qe, delta, jspeed, stopped, cur, lab_tab, inf_tab
     machine (-1 otherwise) / whether machine g's bus island holds the infinite bus. Slot ``b``
     is scenario ``b``. ``par``: period, v_collapse, t_collapse, los_deg, n_steps, w_speed,
     w_disconnect, w_offline, w_voltage, w_instability, allow_reconnect, interval, has_inf_any,
-    speed_lo, speed_hi (pu), t_freq (s; 0 disables the frequency check), agent_death.
+    speed_lo, speed_hi (pu), t_freq (s; 0 disables the frequency check), agent_death,
+    failure_shared (a failure charges every live agent, not only those connected in the interval).
     State arrays are updated in place; outputs are written at row ``b``.
     """
     period, v_collapse, t_collapse, los_deg = par[0], par[1], par[2], par[3]
@@ -72,6 +73,7 @@ def post_step(idx, vt, om, pe, qe, delta, jspeed, stopped, cur, lab_tab, inf_tab
     allow_reconnect, interval, has_inf_any = par[10] > 0, par[11], par[12] > 0
     speed_lo, speed_hi, t_freq = par[13], par[14], par[15]
     agent_death = par[16] > 0
+    failure_shared = par[17] > 0
     R = vt.shape[1]
     A = machine_slots.shape[0]
     W = win.shape[3]
@@ -219,7 +221,7 @@ def post_step(idx, vt, om, pe, qe, delta, jspeed, stopped, cur, lab_tab, inf_tab
             if allow_reconnect and live[b, a] and not conn[b, a]:
                 reward[b, a] -= w_offline * interval
             t = live[b, a] and (failure or (disc[b, a] and agent_death and not allow_reconnect))
-            if t and failure and (conn[b, a] or disc[b, a]):      # connected during the interval
+            if t and failure and (failure_shared or conn[b, a] or disc[b, a]):   # connected in the interval, or all
                 reward[b, a] -= w_instability
             tr = live[b, a] and not t and steps[b] >= n_steps
             term[b, a] = t

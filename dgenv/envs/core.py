@@ -104,7 +104,10 @@ class EnvConfig:
     Parameters (units): ``control_interval`` s (default 0.02), ``horizon`` s (5.0),
     ``obs_window`` samples (5), ``obs_sample_period`` s (None: the control interval),
     ``reconnect_delay`` s (0.1), ``v_collapse`` pu (0.5) held for ``t_collapse`` s (1.0),
-    ``los_deg`` degrees (180). See ``docs/environments.md`` for every option.
+    ``los_deg`` degrees (180), ``failure_shared`` (False: a failure charges ``w_instability``
+    only to the agents connected during the interval; True: to every agent of the episode,
+    tripped ones included, which needs ``agent_death=False``; ``dgenv.envs.reward``). See
+    ``docs/environments.md`` for every option.
     """
 
     case: str
@@ -127,6 +130,7 @@ class EnvConfig:
     f_limits_hz: tuple = (56.5, 62.0)
     t_freq: float = 0.16
     agent_death: bool = True
+    failure_shared: bool = False
     dt: float = None
     num_threads: int = 1
     record_buses: bool = False
@@ -143,9 +147,13 @@ class EnvConfig:
         self.obs_sample_period = _number("obs_sample_period", self.obs_sample_period, 0.0, strict_low=True)
         self.samples_per_step = _multiple("control_interval", self.control_interval, self.obs_sample_period,
                                           "obs_sample_period")
-        for name in ("emergency_obs", "allow_reconnect", "record_buses", "agent_death"):
+        for name in ("emergency_obs", "allow_reconnect", "record_buses", "agent_death", "failure_shared"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
+        if self.failure_shared and self.agent_death and not self.allow_reconnect:
+            # a tripped agent has left the episode and can receive no later reward
+            raise ValueError("failure_shared: True charges a failure to agents that have already disconnected, so "
+                             "they must stay in the episode: needs agent_death=False (or allow_reconnect=True)")
         self.reconnect_delay = _number("reconnect_delay", self.reconnect_delay, 0.0)
         self.v_collapse = _number("v_collapse", self.v_collapse, 0.0, 2.0)
         self.t_collapse = _number("t_collapse", self.t_collapse, 0.0, strict_low=True)
@@ -329,7 +337,8 @@ class EpisodeCore:
         self._par = np.array([cfg.obs_sample_period, cfg.v_collapse, cfg.t_collapse, cfg.los_deg, cfg.n_steps,
                               w.w_speed, w.w_disconnect, w.w_offline, w.w_voltage, w.w_instability,
                               float(cfg.allow_reconnect), cfg.control_interval, float(self.has_inf),
-                              *speed, float(cfg.agent_death)])      # the constants of _fast.post_step
+                              *speed, float(cfg.agent_death),
+                              float(cfg.failure_shared)])           # the constants of _fast.post_step
         self.sims = OrderedDict()
         self._alloc()
 

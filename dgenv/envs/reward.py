@@ -11,12 +11,15 @@ Reward of agent ``i`` for one control interval ``[t, t + T]`` (horizon ``H``)::
                                                             when reconnection is allowed
           - w_voltage * (time outside the ride-through envelope in the interval, s)
           - w_instability                                   when the episode ends by loss of
-                                                            synchronism, voltage collapse or
-                                                            divergence (every agent connected
-                                                            during the interval); in a system
-                                                            without an infinite bus (the ship)
-                                                            the last DG's disconnection is a
-                                                            blackout: a voltage collapse
+                                                            synchronism, voltage collapse,
+                                                            frequency or divergence (every agent
+                                                            connected during the interval; with
+                                                            ``failure_shared=True`` every agent
+                                                            of the episode, tripped ones
+                                                            included); in a system without an
+                                                            infinite bus (the ship) the last
+                                                            DG's disconnection is a blackout: a
+                                                            voltage collapse
 
 ``J_LCA,i = integral (omega_i - 1)^2 dt`` is dissertation eq. 4.7 (pu^2 s), integrated by the
 engine at every step (``Simulator.j_speed``, trapezoidal). The default ``w_speed = 1e4`` reads
@@ -33,6 +36,23 @@ a typical cleared fault (J terms ~0.1-3) but less than the ``w_instability = 10`
 tripping pays only when loss of synchronism is more likely than not, as IEEE 1547's "trip when
 you cannot ride through" intends. Before this rule a trip cost 1 and spared the agent every later
 speed and instability penalty, and the shipped PPO policy learned to disconnect early (README).
+
+**Cooperative failure penalty** (session 4, opt-in: the environment option ``failure_shared``,
+``EnvConfig.failure_shared``, default False, unitless switch). By default a failure charges
+``w_instability`` only to the agents whose DG was connected during the failing interval, so a DG
+that tripped earlier escapes it: on the ship, where 78 % of the ``test`` episodes fail with any
+fixed controller, the first generator to trip pays about 6 and leaves the failure's 10 to the
+one that stays, and PPO learned to trip (``train/README.md``). With ``failure_shared=True`` a
+failure charges ``w_instability`` to every agent still in the episode, tripped ones included: a
+team penalty, so tripping no longer buys a way out of a failure it does not prevent. A tripped
+agent only stays in the episode with ``agent_death=False`` (it is then kept in ``env.agents``,
+masked to "keep", reward 0 until the failure's ``w_instability``) or ``allow_reconnect=True``;
+``failure_shared=True`` with ``agent_death=True`` and no reconnection raises ``ValueError``
+naming the field, since a terminated agent can receive no later reward. Stable episodes and
+episodes without a trip before the failure get the same rewards either way; episodes, verdicts
+and every benchmark metric other than the reward are unchanged. The default stays False so that
+the shipped numbers and policies keep their meaning; the policy trained with it is documented in
+``train/README.md``.
 
 **Ride-through envelope** (:func:`envelope`; evaluated by ``_fast.ride_through_sample``): IEEE Std
 1547-2018, abnormal operating performance **Category II**, Table 15 (voltage ride-through requirements) with the default
