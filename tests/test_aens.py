@@ -43,3 +43,33 @@ def test_a_100_ms_switchboard_fault_is_beyond_the_ships_critical_clearing_time(c
     assert verdict(sim, tr, 0)["verdict"] != "stable" and np.nanmax(tr.omega[0, :, :2]) > 1.3
     assert np.nanmax(tr.omega[1, :, :2]) < 1.1
     assert verdict(sim, tr, 1)["verdict"] == "stable"                          # 20 ms rides through
+
+
+def test_the_kept_zip_inverse_gives_the_fresh_newton_solution(cases):
+    """Mid-transient (a fault at the motor bus just cleared), the chord iterations on the
+    inverse Jacobian kept from earlier stages land on the network solution that Newton's method
+    finds from zero load currents with a fresh Jacobian: same derivatives to 1e-9 (relative)."""
+    from dgenv.sim import kernel as K
+
+    sim = Simulator(cases("aens"), record="gens", parallel=False)
+    sim.add_events(line_fault(sim.system.net, 3, 4, 0.1, 0.13, "keep"))
+    for _ in range(8):
+        sim.advance(0.02)                                             # to t = 0.16 s, 30 ms after clearing
+    iinj, v, nw = (w[0].copy() for w in sim._work[:3])
+    assert nw[-1, 0] == 1.0                                           # an inverse is kept
+    zp, vcp, _, _, gonp, zsp = sim._stack()
+    c, sys_ = sim._cur[0], sim.system
+    x = sim.x[0]
+    args = (x, sim.mach[0], sim.exc[0], sim.pss[0], sim.gov[0], zp[c], vcp[c], gonp[c], sys_.zip_si, sys_.zip_sp,
+            zsp[c], sys_.zip_vmin)
+    dx_chord = np.zeros_like(x)
+    K._evaluate(*args, dx_chord, iinj, v, nw, np.zeros((sys_.ng, 4)))
+    dx_fresh = sim.derivatives(0)                                     # fresh scratch: Newton from zero currents
+    assert np.abs(dx_fresh).max() > 1e-2                              # far from equilibrium
+    scale = np.maximum(np.abs(dx_fresh), 1.0)
+    assert np.max(np.abs(dx_chord - dx_fresh) / scale) < 1e-9
+    iinj, v, nw = (w[0].copy() for w in sim._work[:3])
+    iinj[sys_.ng:sys_.ng + sys_.zip_si.shape[0]] *= 1.3                # a start 30 % off: chord, then Newton
+    dx_far = np.zeros_like(x)
+    K._evaluate(*args, dx_far, iinj, v, nw, np.zeros((sys_.ng, 4)))
+    assert np.max(np.abs(dx_far - dx_fresh) / scale) < 1e-9
