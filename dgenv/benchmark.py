@@ -29,12 +29,16 @@ Policies (``--policies``, comma separated):
                    ``train/ppo_shared.py`` (one policy applied to every agent's observation) or
                    ``train/ppo_central.py`` / ``train/sac_continuous.py`` (one policy on the global
                    state); deterministic actions; its ``policy.json`` sidecar, when present, gives
-                   its kind and action mode
+                   its kind and action mode, and the options of :data:`POLICY_ENV_OPTIONS` it
+                   was trained with
 =================  ============================================================================
 
 The discrete policies run in ``make_parallel(case, scenarios=..., agent_death=False)`` with
-every other option at its default (the options the shipped PPO was trained with); a learned
-model whose observation or action space differs raises ``ValueError``. ``--failure-shared``
+every other option at its default (the options the shipped PPO was trained with), except that a
+learned policy runs in an environment built with the :data:`POLICY_ENV_OPTIONS` recorded in its
+``policy.json``'s ``env_options`` (``allow_disconnect=False`` for a settings-only policy, so it
+cannot trip a DG here either); a learned model whose observation or action space differs raises
+``ValueError``. ``--failure-shared``
 (``run_benchmark(failure_shared=True)``) builds every environment, the MAS's included, with the
 cooperative failure penalty (``failure_shared=True, agent_death=False``; ``dgenv.envs.reward``):
 only the ``reward`` / ``return`` columns change (a failure also charges the DGs that tripped
@@ -92,6 +96,7 @@ SUMMARY_FIELDS = ("policy", "episodes", "j_lca_mean", "j_lca_lo", "j_lca_hi", "s
                   "stable_hi", "online_share", "les_total", "les_per_episode", "ens_kwh_mean", "ens_kwh_total",
                   "decision_ms_mean", "return_mean", "return_lo", "return_hi")
 BOOTSTRAP_RESAMPLES = 2000
+POLICY_ENV_OPTIONS = ("allow_disconnect",)   # options of a learned policy's sidecar that its benchmark env honours
 
 
 def parse_policies(spec) -> list:
@@ -118,6 +123,7 @@ class _EnvPolicy:
     action mode of the environment it runs in)."""
 
     mode = "discrete"
+    env_options = {}
 
     def start(self, env, infos, index: int) -> None:
         self.env = env
@@ -247,6 +253,7 @@ class MAS:
     """The reference multi-agent system (``agents_reference``) without between-episode learning."""
 
     mode = "mas"
+    env_options = {}
 
     def __init__(self, case: str):
         from agents_reference.mas import SHIPPED_DB
@@ -274,8 +281,10 @@ def load_learned(path, name: str = None):
     """The benchmark policy of a saved Stable-Baselines3 model (``.zip``).
 
     The ``policy.json`` sidecar next to it (written by the ``train`` scripts) gives ``algo``
-    (``PPO`` or ``SAC``), ``kind`` (``shared`` or ``centralised``) and ``action_mode``; without a
-    sidecar the model is taken as a shared discrete PPO. Loading uses SB3's ``load``, which reads
+    (``PPO`` or ``SAC``), ``kind`` (``shared`` or ``centralised``), ``action_mode`` and, in
+    ``env_options``, the training options of :data:`POLICY_ENV_OPTIONS` (stored on the policy as
+    ``env_options``; the benchmark builds its environment with them); without a sidecar the model
+    is taken as a shared discrete PPO with the default options. Loading uses SB3's ``load``, which reads
     the tensors with ``torch.load(weights_only=True)``.
     """
     path = Path(path)
@@ -291,14 +300,21 @@ def load_learned(path, name: str = None):
 
     if algo not in ("PPO", "SAC"):
         raise ValueError(f"policies: {name}: policy.json field 'algo' must be PPO or SAC, got {algo!r}")
+    recorded = meta.get("env_options") or {}
+    if not isinstance(recorded, dict):
+        raise ValueError(f"policies: {name}: policy.json field 'env_options' must be an object, got {recorded!r}")
+    options = {k: recorded[k] for k in POLICY_ENV_OPTIONS if k in recorded}
     model = getattr(sb3, algo).load(str(path), device="cpu")
     if kind == "shared":
         if mode != "discrete":
             raise ValueError(f"policies: {name}: a shared policy must be discrete, policy.json says {mode!r}")
-        return SharedLearned(model, name)
-    if kind == "centralised":
-        return CentralLearned(model, name, mode)
-    raise ValueError(f"policies: {name}: policy.json field 'kind' must be 'shared' or 'centralised', got {kind!r}")
+        pol = SharedLearned(model, name)
+    elif kind == "centralised":
+        pol = CentralLearned(model, name, mode)
+    else:
+        raise ValueError(f"policies: {name}: policy.json field 'kind' must be 'shared' or 'centralised', got {kind!r}")
+    pol.env_options = options
+    return pol
 
 
 def make_policy(name: str, case: str, seed: int = 0):
@@ -518,14 +534,16 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
     envs = {}
 
     def env_for(pol):
-        key = pol.mode
+        opts = dict(getattr(pol, "env_options", {}))
+        key = (pol.mode, tuple(sorted(opts.items())))
         if key not in envs:
-            if key == "mas":
+            if pol.mode == "mas":
                 from agents_reference import mas_env
 
                 envs[key] = mas_env(case, scns, **shared)
             else:
-                envs[key] = make_parallel(case, scenarios=scns, action_mode=key, **{"agent_death": False, **shared})
+                envs[key] = make_parallel(case, scenarios=scns, action_mode=pol.mode,
+                                          **{"agent_death": False, **opts, **shared})
         return envs[key]
 
     import torch

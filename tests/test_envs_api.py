@@ -261,3 +261,5 @@ def test_env_bench_reports_rates():
     assert r["single"]["ieee37_mt_sofc"]["steps_per_s"] > 0
     assert r["batched"]["ieee37_mt_sofc"]["num_envs"] == 8 and r["batched"]["ieee37_mt_sofc"]["env_steps_per_s"] > 0
     assert set(r["meets_targets"]["ieee37_mt_sofc"]) == {"single", "batched"}
+    assert r["batched"]["ieee37_mt_sofc"]["warmup_steps"] == 20                  # as long as the measurement
+    assert r["batched"]["ieee37_mt_sofc"]["warmup_env_steps_per_s_cpu"] > 0

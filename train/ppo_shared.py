@@ -28,6 +28,12 @@ NumPy, torch) and the vector env reset with ``seed`` (copy ``i`` draws its scena
 environment option ``failure_shared=True`` (``dgenv.envs.reward``), under which a failure charges
 ``w_instability`` to every agent of the episode, tripped ones included; it is recorded in
 ``policy.json``'s ``env_options``.
+
+``--no-disconnect`` trains (and evaluates) a settings-only policy: the environment option
+``allow_disconnect=False`` masks the disconnect action (taken anyway, it is ignored: the setting
+in force is kept and the step flagged ``invalid_action``), so every DG stays connected and the
+policy can only choose among the settings table; recorded in ``policy.json``'s ``env_options``
+(``dgenv benchmark`` builds the policy's environment with it).
 """
 
 from __future__ import annotations
@@ -72,6 +78,9 @@ def main(argv=None) -> dict:
                         help="cooperative failure penalty: a failure charges w_instability to every agent of "
                              "the episode, tripped ones included (environment option failure_shared=True; "
                              "training and evaluation; the script already uses agent_death=False)")
+    parser.add_argument("--no-disconnect", dest="no_disconnect", action="store_true",
+                        help="settings only: the disconnect action is masked and ignored, every DG stays "
+                             "connected (environment option allow_disconnect=False; training and evaluation)")
     args = parser.parse_args(argv)
     config = load_config(args.config, "ppo")
     run = merge(args, config, DEFAULTS)
@@ -83,6 +92,8 @@ def main(argv=None) -> dict:
     env_options = {**FIXED_ENV_OPTIONS, **user_env}
     if args.failure_shared:
         env_options["failure_shared"] = True
+    if args.no_disconnect:
+        env_options["allow_disconnect"] = False
 
     import supersuit as ss
     from stable_baselines3 import PPO
@@ -115,7 +126,7 @@ def main(argv=None) -> dict:
             "eval": {"set": "val", "scenarios": res["scenarios"], "every": run["eval_every"], "final": res["final"]},
             "observation_shape": list(model.observation_space.shape), "n_actions": int(model.action_space.n),
             "train_wall_s": round(res["train_s"], 1), "torch_threads": args.torch_threads,
-            "disconnect_bias": args.disconnect_bias,
+            "disconnect_bias": args.disconnect_bias, "no_disconnect": bool(args.no_disconnect),
             "cpu_count": os.cpu_count(), "versions": versions()}
     write_sidecar(out, meta)
     return meta

@@ -106,8 +106,11 @@ class EnvConfig:
     ``reconnect_delay`` s (0.1), ``v_collapse`` pu (0.5) held for ``t_collapse`` s (1.0),
     ``los_deg`` degrees (180), ``failure_shared`` (False: a failure charges ``w_instability``
     only to the agents connected during the interval; True: to every agent of the episode,
-    tripped ones included, which needs ``agent_death=False``; ``dgenv.envs.reward``). See
-    ``docs/environments.md`` for every option.
+    tripped ones included, which needs ``agent_death=False``; ``dgenv.envs.reward``),
+    ``allow_disconnect`` (True; False: the agents choose settings only, every DG stays
+    connected: the discrete disconnect action is masked and, if taken, ignored and flagged
+    invalid; the continuous breaker channel is ignored). See ``docs/environments.md`` for
+    every option.
     """
 
     case: str
@@ -122,6 +125,7 @@ class EnvConfig:
     obs_sample_period: float = None
     emergency_obs: bool = False
     allow_reconnect: bool = False
+    allow_disconnect: bool = True
     reconnect_delay: float = 0.1
     weights: RewardWeights = None
     v_collapse: float = 0.5
@@ -147,10 +151,11 @@ class EnvConfig:
         self.obs_sample_period = _number("obs_sample_period", self.obs_sample_period, 0.0, strict_low=True)
         self.samples_per_step = _multiple("control_interval", self.control_interval, self.obs_sample_period,
                                           "obs_sample_period")
-        for name in ("emergency_obs", "allow_reconnect", "record_buses", "agent_death", "failure_shared"):
+        for name in ("emergency_obs", "allow_reconnect", "allow_disconnect", "record_buses", "agent_death",
+                     "failure_shared"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
-        if self.failure_shared and self.agent_death and not self.allow_reconnect:
+        if self.failure_shared and self.agent_death and self.allow_disconnect and not self.allow_reconnect:
             # a tripped agent has left the episode and can receive no later reward
             raise ValueError("failure_shared: True charges a failure to agents that have already disconnected, so "
                              "they must stay in the episode: needs agent_death=False (or allow_reconnect=True)")
@@ -539,6 +544,8 @@ class EpisodeCore:
 
     def _update_masks(self, idx):
         _fast.base_masks(idx, self.alive, self.connected, self.K, self.cfg.allow_reconnect, self.mask)
+        if not self.cfg.allow_disconnect:
+            self.mask[idx, :, self.K + 1] = 0
         if self.cfg.allow_reconnect:
             K = self.K
             for b in idx:
@@ -561,7 +568,8 @@ class EpisodeCore:
     def apply_continuous(self, idx, x):
         """Decode continuous actions ``x`` (``(N, A, Pmax + 1)``; rows of ``idx`` are read).
 
-        Stores the parameters of live agents; returns ``(invalid, disconnect, reconnect)``.
+        Stores the parameters of live agents; returns ``(invalid, disconnect, reconnect)``. With
+        ``allow_disconnect=False`` the breaker channel opens nothing (and is not flagged invalid).
         """
         sel = slice(None) if idx.size == self.n else idx
         n, A = self.n, self.A
@@ -571,7 +579,8 @@ class EpisodeCore:
         disc = np.zeros((n, A), dtype=bool)
         reco = np.zeros((n, A), dtype=bool)
         invalid = np.zeros((n, A), dtype=bool)
-        disc[sel] = live & conn & (brk > BREAKER_OPEN)
+        if self.cfg.allow_disconnect:
+            disc[sel] = live & conn & (brk > BREAKER_OPEN)
         want = live & ~conn & (brk < BREAKER_CLOSE)
         ok = want & self.mask[sel, :, -1].astype(bool) if self.cfg.allow_reconnect else np.zeros_like(want)
         reco[sel] = ok

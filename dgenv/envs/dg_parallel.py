@@ -28,9 +28,9 @@ from .reward import RewardWeights, default_weights
 
 _WEIGHTS = tuple(RewardWeights.__dataclass_fields__)
 _OPTIONS = ("scenarios", "action_mode", "settings", "initial_setting", "continuous_bounds", "control_interval",
-            "horizon", "obs_window", "obs_sample_period", "emergency_obs", "allow_reconnect", "reconnect_delay",
-            "v_collapse", "t_collapse", "los_deg", "f_limits_hz", "t_freq", "agent_death", "failure_shared", "dt",
-            "num_threads") + _WEIGHTS
+            "horizon", "obs_window", "obs_sample_period", "emergency_obs", "allow_reconnect", "allow_disconnect",
+            "reconnect_delay", "v_collapse", "t_collapse", "los_deg", "f_limits_hz", "t_freq", "agent_death",
+            "failure_shared", "dt", "num_threads") + _WEIGHTS
 RENDER_MODES = ("rgb_array",)
 RENDER_HISTORY_S = 2.0
 
@@ -117,7 +117,8 @@ class DGParallelEnv(ParallelEnv):
         ``scenarios``, ``action_mode`` ("discrete" or "continuous"), ``settings``,
         ``initial_setting``, ``continuous_bounds``, ``control_interval`` (s, 0.02),
         ``horizon`` (s, 5.0), ``obs_window`` (5), ``obs_sample_period`` (s), ``emergency_obs``,
-        ``allow_reconnect``, ``reconnect_delay`` (s, 0.1), the reward weights ``w_speed``,
+        ``allow_reconnect``, ``allow_disconnect`` (True; False: settings only, no DG
+        disconnects), ``reconnect_delay`` (s, 0.1), the reward weights ``w_speed``,
         ``w_disconnect``, ``w_offline``, ``w_voltage``, ``w_instability``, ``v_collapse`` (pu),
         ``t_collapse`` (s), ``los_deg`` (degrees), ``f_limits_hz`` (Hz), ``t_freq`` (s),
         ``agent_death``, ``failure_shared``, ``dt`` (s), ``num_threads`` (1); defaults and meaning in
