@@ -26,6 +26,7 @@ import numpy as np
 from ..sim import layout as L
 from ..sim.engine import STEP_CANDIDATES, ST_OK, ST_PARKED, Simulator, choose_step
 from . import _fast
+from .defaults import CASE_BUS_TIE
 from .observation import ObservationSpec
 from .reward import RewardWeights, default_weights, envelope
 from .settings import CONTINUOUS_BOUNDS, SOFC_GAINS, agent_controllers, default_settings, load_settings
@@ -109,7 +110,10 @@ class EnvConfig:
     tripped ones included, which needs ``agent_death=False``; ``dgenv.envs.reward``),
     ``allow_disconnect`` (True; False: the agents choose settings only, every DG stays
     connected: the discrete disconnect action is masked and, if taken, ignored and flagged
-    invalid; the continuous breaker channel is ignored). See ``docs/environments.md`` for
+    invalid; the continuous breaker channel is ignored), ``isolate`` (False; True, discrete
+    mode, on a case with a bus-tie (``defaults.CASE_BUS_TIE``: the ship): one more action,
+    the last, that disconnects the DG and opens the bus-tie in the same instant, so the other
+    side keeps its generator; legal while the DG may disconnect and the tie is closed). See ``docs/environments.md`` for
     every option.
     """
 
@@ -126,6 +130,7 @@ class EnvConfig:
     emergency_obs: bool = False
     allow_reconnect: bool = False
     allow_disconnect: bool = True
+    isolate: bool = False
     reconnect_delay: float = 0.1
     weights: RewardWeights = None
     v_collapse: float = 0.5
@@ -151,14 +156,17 @@ class EnvConfig:
         self.obs_sample_period = _number("obs_sample_period", self.obs_sample_period, 0.0, strict_low=True)
         self.samples_per_step = _multiple("control_interval", self.control_interval, self.obs_sample_period,
                                           "obs_sample_period")
-        for name in ("emergency_obs", "allow_reconnect", "allow_disconnect", "record_buses", "agent_death",
-                     "failure_shared"):
+        for name in ("emergency_obs", "allow_reconnect", "allow_disconnect", "isolate", "record_buses",
+                     "agent_death", "failure_shared"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
         if self.failure_shared and self.agent_death and self.allow_disconnect and not self.allow_reconnect:
             # a tripped agent has left the episode and can receive no later reward
             raise ValueError("failure_shared: True charges a failure to agents that have already disconnected, so "
                              "they must stay in the episode: needs agent_death=False (or allow_reconnect=True)")
+        if self.isolate and (self.action_mode != "discrete" or not self.allow_disconnect):
+            raise ValueError("isolate: the isolate action (disconnect and open the bus-tie) needs "
+                             "action_mode='discrete' and allow_disconnect=True")
         self.reconnect_delay = _number("reconnect_delay", self.reconnect_delay, 0.0)
         self.v_collapse = _number("v_collapse", self.v_collapse, 0.0, 2.0)
         self.t_collapse = _number("t_collapse", self.t_collapse, 0.0, strict_low=True)
@@ -325,6 +333,14 @@ class EpisodeCore:
         self._pss_table = np.stack(self.rows) if all(m == "IEEEST" for m in self.model) else None
         self.discrete = cfg.action_mode == "discrete"
         self.n_actions = self.K + 2 + (1 if cfg.allow_reconnect else 0)
+        self.tie = CASE_BUS_TIE.get(cfg.case) if cfg.isolate else None
+        if cfg.isolate:
+            if self.tie is None or self.tie not in sys0.net.line_index:
+                raise ValueError(f"isolate: case {cfg.case} has no bus-tie (cases with one: {sorted(CASE_BUS_TIE)})")
+            self.iso_action = self.n_actions          # the last action
+            self.n_actions += 1
+        else:
+            self.iso_action = -1
         self.P = np.array([len(cfg.bounds[m]) for m in self.model])
         self.Pmax = int(self.P.max())
         self.lo = np.zeros((A, self.Pmax))
@@ -358,6 +374,8 @@ class EpisodeCore:
         self.alive = np.zeros((n, A), dtype=bool)
         self.connected = np.zeros((n, A), dtype=bool)
         self.les = np.zeros((n, A), dtype=bool)
+        self.tie_open = np.zeros(n, dtype=bool)        # the bus-tie opened by an isolate action
+        self.isolating = np.zeros((n, A), dtype=bool)  # isolate actions taken this step
         self.setting = np.zeros((n, A), dtype=np.int64)
         self.params = np.zeros((n, A, self.Pmax))
         self.off_since = np.zeros((n, A))
@@ -440,6 +458,7 @@ class EpisodeCore:
             self.win[idx] = e.init[None, :, :, None].transpose(0, 2, 1, 3)
         idx = np.array(slots, dtype=np.int64)
         k0 = cfg.initial_setting
+        self.tie_open[idx] = False
         _fast.reset_rows(idx, k0, self.steps, self.done, self.alive, self.connected, self.les, self.setting,
                          self.off_since, self.j_prev, self.j_lca, self.collapse_t, self.freq_t, self.under,
                          self.over, self.angle, self.sep_deg)
@@ -546,6 +565,8 @@ class EpisodeCore:
         _fast.base_masks(idx, self.alive, self.connected, self.K, self.cfg.allow_reconnect, self.mask)
         if not self.cfg.allow_disconnect:
             self.mask[idx, :, self.K + 1] = 0
+        if self.iso_action >= 0:
+            self.mask[idx, :, self.iso_action] = self.mask[idx, :, self.K + 1] * ~self.tie_open[idx][:, None]
         if self.cfg.allow_reconnect:
             K = self.K
             for b in idx:
@@ -562,6 +583,14 @@ class EpisodeCore:
         disc = np.zeros((n, A), dtype=bool)
         reco = np.zeros((n, A), dtype=bool)
         k = np.full((n, A), -1, dtype=np.int64)
+        if self.iso_action >= 0:                       # isolate = disconnect + the tie, when legal
+            rows = act[idx]
+            iso = (rows == self.iso_action) & (self.mask[idx, :, self.iso_action] != 0) & self.alive[idx]
+            self.isolating[:] = False
+            self.isolating[idx] = iso
+            if iso.any():
+                act = act.copy()
+                act[idx] = np.where(iso, self.K + 1, rows)
         _fast.decode_discrete(idx, act, self.mask, self.alive, self.K, self.setting, invalid, disc, reco, k)
         return invalid, disc, reco, k
 
@@ -614,6 +643,11 @@ class EpisodeCore:
             else:
                 self._write_params(e, bs, self.params[bs])
             if switching:
+                if self.iso_action >= 0:
+                    cut = bs[self.isolating[bs].any(axis=1)]
+                    if cut.size:
+                        e.sim.add_actions([(0.0, ("line", self.tie, False))], scenarios=cut, t0=e.sim.t)
+                        self.tie_open[cut] = True
                 for a in range(A):
                     off = bs[disc[bs, a]]
                     if off.size:

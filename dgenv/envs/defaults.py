@@ -38,6 +38,10 @@ ENVS = {
 BY_NAME = {info.name: info for info in ENVS.values()}
 BY_GYM_ID = {info.gym_id: info for info in ENVS.values()}
 
+# the bus-tie the ``isolate`` action opens, per case (docs/cases.md: the ship's two sides are
+# joined by a normally closed tie between the main switchboards, buses 1 and 11)
+CASE_BUS_TIE = {"aens": "TIE"}
+
 # (line a-b, t_on, t_off) per case: SPEC section 6
 _FAULTS = {
     "ieee37_2mt": [((30, 31), 0.1, 0.2), ((1, 2), 0.1, 0.15), ((10, 11), 0.1, 0.15)],

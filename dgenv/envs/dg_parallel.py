@@ -29,7 +29,7 @@ from .reward import RewardWeights, default_weights
 _WEIGHTS = tuple(RewardWeights.__dataclass_fields__)
 _OPTIONS = ("scenarios", "action_mode", "settings", "initial_setting", "continuous_bounds", "control_interval",
             "horizon", "obs_window", "obs_sample_period", "emergency_obs", "allow_reconnect", "allow_disconnect",
-            "reconnect_delay", "v_collapse", "t_collapse", "los_deg", "f_limits_hz", "t_freq", "agent_death",
+            "isolate", "reconnect_delay", "v_collapse", "t_collapse", "los_deg", "f_limits_hz", "t_freq", "agent_death",
             "failure_shared", "dt", "num_threads") + _WEIGHTS
 RENDER_MODES = ("rgb_array",)
 RENDER_HISTORY_S = 2.0
