@@ -37,7 +37,8 @@ The discrete policies run in ``make_parallel(case, scenarios=..., agent_death=Fa
 every other option at its default (the options the shipped PPO was trained with), except that a
 learned policy runs in an environment built with the :data:`POLICY_ENV_OPTIONS` recorded in its
 ``policy.json``'s ``env_options`` (``allow_disconnect=False`` for a settings-only policy, so it
-cannot trip a DG here either); a learned model whose observation or action space differs raises
+cannot trip a DG here either; ``isolate=True`` for one trained with the ship's isolate action,
+whose action space has that action); a learned model whose observation or action space differs raises
 ``ValueError``. ``--failure-shared``
 (``run_benchmark(failure_shared=True)``) builds every environment, the MAS's included, with the
 cooperative failure penalty (``failure_shared=True, agent_death=False``; ``dgenv.envs.reward``):
@@ -96,7 +97,7 @@ SUMMARY_FIELDS = ("policy", "episodes", "j_lca_mean", "j_lca_lo", "j_lca_hi", "s
                   "stable_hi", "online_share", "les_total", "les_per_episode", "ens_kwh_mean", "ens_kwh_total",
                   "decision_ms_mean", "return_mean", "return_lo", "return_hi")
 BOOTSTRAP_RESAMPLES = 2000
-POLICY_ENV_OPTIONS = ("allow_disconnect",)   # options of a learned policy's sidecar that its benchmark env honours
+POLICY_ENV_OPTIONS = ("allow_disconnect", "isolate")   # options of a learned policy's sidecar that its benchmark env honours
 
 
 def parse_policies(spec) -> list:

@@ -96,3 +96,13 @@ def test_failure_shared_flag_reaches_the_environment(tmp_path):
     assert meta["env_options"] == {"scenarios": "train", "agent_death": False, "action_mode": "discrete",
                                    "failure_shared": True}
     assert "--failure-shared" in meta["command"]
+
+
+def test_isolate_flag_gives_the_policy_the_isolate_action(tmp_path):
+    from train import ppo_shared
+
+    argv = ["--env", "aens_v0", "--steps", "600", "--seed", "2", "--n-envs", "1", "--eval-every", "600",
+            "--eval-n", "1", "--checkpoint-every", "600", "--isolate", "--out", str(tmp_path), "--quiet"]
+    meta = ppo_shared.main(argv)
+    assert meta["env_options"]["isolate"] is True
+    assert meta["n_actions"] == 8                                   # keep, 5 settings, disconnect, isolate

@@ -34,6 +34,10 @@ environment option ``failure_shared=True`` (``dgenv.envs.reward``), under which 
 in force is kept and the step flagged ``invalid_action``), so every DG stays connected and the
 policy can only choose among the settings table; recorded in ``policy.json``'s ``env_options``
 (``dgenv benchmark`` builds the policy's environment with it).
+
+``--isolate`` trains (and evaluates) with the ship's isolate action (environment option
+``isolate=True``: one more action that disconnects the DG and opens the bus-tie); recorded in
+``policy.json``'s ``env_options`` and honoured by ``dgenv benchmark``.
 """
 
 from __future__ import annotations
@@ -81,6 +85,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--no-disconnect", dest="no_disconnect", action="store_true",
                         help="settings only: the disconnect action is masked and ignored, every DG stays "
                              "connected (environment option allow_disconnect=False; training and evaluation)")
+    parser.add_argument("--isolate", dest="isolate", action="store_true",
+                        help="the ship's isolate action: one more action that disconnects the DG and opens the "
+                             "bus-tie (environment option isolate=True; training and evaluation)")
     args = parser.parse_args(argv)
     config = load_config(args.config, "ppo")
     run = merge(args, config, DEFAULTS)
@@ -94,6 +101,8 @@ def main(argv=None) -> dict:
         env_options["failure_shared"] = True
     if args.no_disconnect:
         env_options["allow_disconnect"] = False
+    if args.isolate:
+        env_options["isolate"] = True
 
     import supersuit as ss
     from stable_baselines3 import PPO
