@@ -23,9 +23,10 @@ from __future__ import annotations
 
 import os
 
-from .common import md_table, write_json, write_text
+from .common import md_table
 from .mas_sections import (SWARM, ccts, claim, claims_table, misses, pipeline_checks, plot_j_vs_clearing, plot_speeds,
-                           result_table, run_mas_set, scenario_key, share, split_results, stable, write_agent_csv)
+                           result_table, run_mas_set, scenario_key, share, split_results, stable, write_agent_csv,
+                           write_outputs, adaptation_measures, CLASSIFIED_AND_ADAPTED, stored_vs_fixed)
 
 CASE = "aens"
 SET = "chapter-5"
@@ -62,14 +63,9 @@ def run(out_dir: str, arch: str = "modern", swarm: dict = None, limit: int = Non
         figs.append("speeds_20ms.png")
     if plot_j_vs_clearing(os.path.join(out_dir, "j_lca.png"), results, agents, "Chapter 5: J_LCA against clearing"):
         figs.append("j_lca.png")
-    text = _report(results, agents, claims, checks, figs, freq, arch)
-    write_text(os.path.join(out_dir, "report.md"), text)
-    slim = [{k: v for k, v in r.items() if k != "traces"} for r in results]
-    write_json(os.path.join(out_dir, "summary.json"), {"case": CASE, "set": SET, "arch": arch,
-                                                       "swarm": dict(SWARM, **(swarm or {})), "speed_band": SPEED_BAND,
-                                                       "env_options": ENV_OPTIONS, "results": slim,
-                                                       "findings": claims, "checks": checks})
-    return {"results": slim, "findings": claims, "checks": checks}
+    return write_outputs(out_dir, _report(results, agents, claims, checks, figs, freq, arch), results, claims, checks,
+                         {"case": CASE, "set": SET, "arch": arch, "swarm": dict(SWARM, **(swarm or {})),
+                          "speed_band": SPEED_BAND, "env_options": ENV_OPTIONS})
 
 
 
@@ -124,15 +120,11 @@ def _claims(results, agents) -> list:
         "breaker, not the bus-tie. `dgenv reproduce aens-open-loop` shows the chapter's outcome when the port "
         "generator and the tie open 20 ms into the fault near bus 1: the starboard side rides through"))
 
-    right = {a: [r["agents"][a]["named_right"] for r in found_paper] for a in agents}
-    applied = [all(r["agents"][a]["applied"] for a in agents) for r in found_paper]
+    applied, measured = adaptation_measures(found_paper, agents)
     stable_fp = [stable(r) for r in found_paper]
     out.append(claim(
-        "Classified and adapted: the disturbance is classified by the neural network, the local agents adapt "
-        "the controller, and both local and global goals are satisfied", "5.4.1 C",
-        (all(applied) and all(stable_fp)) if found_paper else None,
-        "printed scenarios: line named right by " + ", ".join(f"{a} {share(v)}" for a, v in right.items())
-        + f"; stored setting applied by both in {share(applied)}; stable {share(stable_fp)}",
+        CLASSIFIED_AND_ADAPTED, "5.4.1 C", (all(applied) and all(stable_fp)) if found_paper else None,
+        measured + f"; stable {share(stable_fp)}",
         "" if (all(applied) and all(stable_fp)) or not found_paper else
         "the adaptation happens (classification 50 ms after the onset, the stored PSS setting applied), but "
         "after a 100 ms bolted fault the ship is already lost; classification misses on these scenarios: "
@@ -166,20 +158,11 @@ def _claims(results, agents) -> list:
         "their faults look alike; the Table 4.7 nets name all 6 of their training patterns, but on held-out "
         "faults both architectures fall short (docs/agents.md, chapter 5 section)"))
 
-    pairs = []
-    for r in missing:
-        f = next((x for x in found if x["line"] == r["line"] and x["duration_ms"] == r["duration_ms"]
-                  and x["mode"] == r["mode"]), None)
-        if f is not None and stable(f) and stable(r):
-            pairs.append((f, r))
-    lower = [f["j_sum"] <= m["j_sum"] for f, m in pairs]
-    learned = [m["after"]["j_sum"] < m["j_sum"] for _, m in pairs if stable(m.get("after"))]
-    gain = [100 * (f["j_sum"] / m["j_sum"] - 1) for f, m in pairs if m["j_sum"] > 0]
+    pairs, lower, learned, gain = stored_vs_fixed(missing, found)
     out.append(claim(
         "A fixed PSS may be ineffective after a large disturbance; with the MAS (the setting adapted to the "
         "disturbance) that is no longer a problem", "5.4", (all(lower) and all(learned)) if pairs else None,
-        f"stored setting vs fixed one, J_LCA lower in {share(lower)} stable pairs"
-        + (f" (J_LCA change {min(gain):+.1f} to {max(gain):+.1f} %)" if gain else "")
+        f"stored setting vs fixed one, J_LCA lower in {share(lower)} stable pairs" + gain
         + f"; after learning lower in {share(learned)}",
         "" if (all(lower) and all(learned)) or not pairs else
         "the PSS changes J only by a few percent on this ship: the first swing happens while the fault is on"))

@@ -391,6 +391,49 @@ def _save_figure(fig, path, title) -> bool:
     return True
 
 
+CLASSIFIED_AND_ADAPTED = ("Classified and adapted: the disturbance is classified by the neural network, the local "
+                          "agents adapt the controller, and both local and global goals are satisfied")
+
+
+def adaptation_measures(found_paper, agents) -> tuple:
+    """``(applied, text)`` for the "classified and adapted" finding: per printed scenario with a
+    stored controller whether every agent applied its stored setting, and the measured line
+    naming and application shares as text."""
+    right = {a: [r["agents"][a]["named_right"] for r in found_paper] for a in agents}
+    applied = [all(r["agents"][a]["applied"] for a in agents) for r in found_paper]
+    text = ("printed scenarios: line named right by " + ", ".join(f"{a} {share(v)}" for a, v in right.items())
+            + f"; stored setting applied by both in {share(applied)}")
+    return applied, text
+
+
+def stored_vs_fixed(missing, found) -> tuple:
+    """The "with the MAS no longer a problem" comparison: ``(pairs, lower, learned, gain)``.
+
+    ``pairs``: (stored controllers, fixed PSS) results of the same scenario (:func:`scenario_key`),
+    both stable; ``lower``: whether the stored setting's J_LCA is not above the fixed PSS's;
+    ``learned``: whether the global agent's learned setting lowers it (pairs stable after
+    learning); ``gain``: text " (J_LCA change min to max %)", or "" without pairs."""
+    pairs = []
+    for r in missing:
+        f = next((x for x in found if scenario_key(x) == scenario_key(r)), None)
+        if f is not None and stable(f) and stable(r):
+            pairs.append((f, r))
+    lower = [f["j_sum"] <= m["j_sum"] for f, m in pairs]
+    learned = [m["after"]["j_sum"] < m["j_sum"] for _, m in pairs if stable(m.get("after"))]
+    pct = [100 * (f["j_sum"] / m["j_sum"] - 1) for f, m in pairs if m["j_sum"] > 0]
+    gain = f" (J_LCA change {min(pct):+.1f} to {max(pct):+.1f} %)" if pct else ""
+    return pairs, lower, learned, gain
+
+
+def write_outputs(out_dir: str, text: str, results, claims, checks, meta: dict) -> dict:
+    """Write a MAS study's ``report.md`` and ``summary.json`` (``meta``, then the results without
+    their traces, the findings and the checks); return what the study's ``run`` returns."""
+    write_text(os.path.join(out_dir, "report.md"), text)
+    slim = [{k: v for k, v in r.items() if k != "traces"} for r in results]
+    write_json(os.path.join(out_dir, "summary.json"), {**meta, "results": slim, "findings": claims, "checks": checks})
+    return {"results": slim, "findings": claims, "checks": checks}
+
+
 def claim(text: str, source: str, holds, measured: str, explanation: str = "") -> dict:
     """One of the dissertation's findings: ``holds`` True, False, or None (not tested here)."""
     return {"claim": text, "source": source, "holds": holds, "measured": measured, "explanation": explanation}

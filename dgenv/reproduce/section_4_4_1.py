@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import os
 
-from .common import md_table, write_json, write_text
+from .common import md_table
 from .mas_sections import (SWARM, ccts, claim, claims_table, misses, pipeline_checks, plot_j_vs_clearing, plot_speeds,
-                           result_table, run_mas_set, scenario_key, share, split_results, stable, write_agent_csv)
+                           result_table, run_mas_set, scenario_key, share, split_results, stable, write_agent_csv,
+                           write_outputs, adaptation_measures, CLASSIFIED_AND_ADAPTED, stored_vs_fixed)
 
 CASE = "ieee37_2mt"
 SET = "section-4.4.1"
@@ -47,13 +48,8 @@ def run(out_dir: str, arch: str = "modern", swarm: dict = None, limit: int = Non
     if plot_j_vs_clearing(os.path.join(out_dir, "j_lca.png"), results, agents,
                           "Section 4.4.1: J_LCA against clearing"):
         figs.append("j_lca.png")
-    text = _report(results, agents, claims, figs, arch)
-    write_text(os.path.join(out_dir, "report.md"), text)
-    slim = [{k: v for k, v in r.items() if k != "traces"} for r in results]
-    write_json(os.path.join(out_dir, "summary.json"), {"case": CASE, "set": SET, "arch": arch,
-                                                       "swarm": dict(SWARM, **(swarm or {})), "results": slim,
-                                                       "findings": claims, "checks": checks})
-    return {"results": slim, "findings": claims, "checks": checks}
+    return write_outputs(out_dir, _report(results, agents, claims, figs, arch), results, claims, checks,
+                         {"case": CASE, "set": SET, "arch": arch, "swarm": dict(SWARM, **(swarm or {}))})
 
 
 
@@ -100,15 +96,11 @@ def _claims(results, agents) -> list:
                      "after one retraining), but a retraining costs about a minute per network",
                      "the study runs with the shipped networks, trained once before it"))
 
-    right = {a: [r["agents"][a]["named_right"] for r in found_paper] for a in agents}
-    applied = [all(r["agents"][a]["applied"] for a in agents) for r in found_paper]
+    applied, measured = adaptation_measures(found_paper, agents)
     ok = [stable(r) and not r["les"] for r in found_paper if r["mode"] == "keep"]
     out.append(claim(
-        "Classified and adapted: the disturbance is classified by the neural network, the local agents adapt "
-        "the controller, and both local and global goals are satisfied", "4.4.1 C",
-        (all(applied) and all(ok)) if found_paper else None,
-        "printed scenarios: line named right by " + ", ".join(f"{a} {share(v)}" for a, v in right.items())
-        + f"; stored setting applied by both in {share(applied)}; line kept: stable without LES in {share(ok)}",
+        CLASSIFIED_AND_ADAPTED, "4.4.1 C", (all(applied) and all(ok)) if found_paper else None,
+        measured + f"; line kept: stable without LES in {share(ok)}",
         "" if (all(applied) and all(ok)) or not found_paper else
         "classification misses on these scenarios: " + misses(found_paper, agents) + "; an agent that names no "
         "line keeps its controller, one that names a wrong line applies that line's setting"))
@@ -140,20 +132,12 @@ def _claims(results, agents) -> list:
         "" if all(right_all) or not eps else
         "misses: " + misses(results, agents) + "; held-out accuracy of the shipped nets: docs/classifier.md"))
 
-    pairs = []
-    for r in missing:
-        f = next((x for x in found if scenario_key(x) == scenario_key(r)), None)
-        if f is not None and stable(f) and stable(r):
-            pairs.append((f, r))
-    lower = [f["j_sum"] <= m["j_sum"] for f, m in pairs]
-    learned = [m["after"]["j_sum"] < m["j_sum"] for _, m in pairs if stable(m.get("after"))]
-    gain = [100 * (f["j_sum"] / m["j_sum"] - 1) for f, m in pairs if m["j_sum"] > 0]
+    pairs, lower, learned, gain = stored_vs_fixed(missing, found)
     out.append(claim(
         "Controllers tuned at one operating condition may be ineffective or harmful after a large disturbance; "
         "with the MAS (the setting adapted to the disturbance) that is no longer a problem", "4.4.1 (intro)",
         (all(lower) and all(learned)) if pairs else None,
-        f"stored setting vs the case's fixed PSS: J_LCA lower in {share(lower)} stable pairs"
-        + (f" (J_LCA change {min(gain):+.1f} to {max(gain):+.1f} %)" if gain else "")
+        f"stored setting vs the case's fixed PSS: J_LCA lower in {share(lower)} stable pairs" + gain
         + f"; after the global agent learned it, lower in {share(learned)}",
         "" if (all(lower) and all(learned)) or not pairs else _why_not_lower(pairs)))
 
