@@ -3,8 +3,9 @@
 ``python -m dgenv.scenario_sets --case CASE`` rewrites every set of ``CASE`` in
 ``dgenv/scenario_sets/`` from fixed seeds; the output is byte-identical run to run (it depends
 on the shipped CCT table ``cct_<case>.csv`` and the seeds only, not on a simulation).
-``--cct`` first recomputes that table (minutes: it simulates); ``--audit NAME`` simulates a
-set open loop and prints how often each severity band's expected outcome is met.
+``--cct`` first recomputes that table (minutes: it simulates); ``--cct-ood`` recomputes the
+test-ood set's table ``cct_<case>__ood.csv`` (:mod:`dgenv.scenario_sets.ood`); ``--audit NAME``
+simulates a set open loop and prints how often each severity band's expected outcome is met.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from collections import Counter
 
 from .calibration import R_LEVELS, compute_cct_table, table_path, write_cct_table
 from .named import section_set, table_4_8
+from . import ood
 from .sampling import (DEFAULT_BAND_WEIGHTS, DEFAULT_CODE_WEIGHTS, FAULT_R_SHARE, NOMINAL_SHARE, draw_split_sets,
                        family_unit)
 from .store import CASES, SETS_VERSION, SPLITS, available_sets, check_name, get_set, set_path, write_set_file
@@ -88,6 +90,8 @@ def build_sets(case: str, out_dir=None, names=None) -> list:
             if splits is None:
                 splits = draw_split_sets(case, SIZES, seed_for(case), split_of, missing_share=MISSING_SHARE)
             scenarios, rule, target = splits[name], SPLIT_RULE, split_target()
+        elif name == ood.NAME:
+            scenarios, rule, target = ood.draw_test_ood(case, SETS_VERSION), ood.RULE, ood.target()
         elif name in ("table-4.8", "table-4.8-trip"):
             scenarios, rule, target = table_4_8("keep" if name == "table-4.8" else "trip", case=case), \
                 NAMED_RULE[name], None
@@ -121,6 +125,8 @@ def main(argv=None) -> int:
     parser.add_argument("--sets", help="comma-separated set names (default: every set of the case)")
     parser.add_argument("--out-dir", help="write here instead of the package directory")
     parser.add_argument("--cct", action="store_true", help="recompute the CCT calibration table first (slow)")
+    parser.add_argument("--cct-ood", action="store_true",
+                        help="recompute the test-ood calibration table cct_<case>__ood.csv first (slow)")
     parser.add_argument("--audit", metavar="NAME", help="simulate the shipped set NAME open loop and report")
     args = parser.parse_args(argv)
     cases = CASES if args.case == "all" else (args.case,)
@@ -130,6 +136,11 @@ def main(argv=None) -> int:
                 rows = compute_cct_table(case)
                 path = table_path(case) if not args.out_dir else f"{args.out_dir}/cct_{case}.csv"
                 print(f"wrote {write_cct_table(case, rows, path, command=command(case) + ' --cct')}")
+            if args.cct_ood:
+                rows = ood.compute_ood_cct_table(case)
+                path = ood.ood_table_path(case, args.out_dir)
+                print(f"wrote {write_cct_table(case, rows, path, command=command(case) + ' --cct-ood')}")
+                ood.ood_cct_table.cache_clear()
             if args.audit:
                 for band, row in audit(case, args.audit).items():
                     print(f"{case} {args.audit} {band}: {row}")

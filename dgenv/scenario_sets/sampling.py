@@ -136,10 +136,14 @@ class _Space:
 
     def __init__(self, case, *, codes=(0, 1, 2, 3, 4, 5), code_weights=None, locations=None, modes=("trip", "keep"),
                  load_scale=None, dispatch_scale=None, substation_x_scale=None, nominal_share=NOMINAL_SHARE,
-                 fault_r=R_LEVELS, fault_r_share=FAULT_R_SHARE, missing_share=0.0, t_on=T_FAULT):
+                 fault_r=R_LEVELS, fault_r_share=FAULT_R_SHARE, missing_share=0.0, t_on=T_FAULT, table=None,
+                 points=None, known_locations=None):
+        """``table``, ``points``, ``known_locations``: the calibration table, operating points and
+        fault locations drawn from (default: the case's shipped table, :data:`OPERATING_POINTS`
+        and :func:`fault_locations`); the test-ood set passes its own."""
         if case not in OPERATING_POINTS:
             raise ValueError(f"case: no calibrated operating points for {case!r} (cases: {sorted(OPERATING_POINTS)})")
-        self.case, self.table = case, cct_table(case)
+        self.case, self.table = case, cct_table(case) if table is None else table
         weights = dict(DEFAULT_CODE_WEIGHTS if code_weights is None else code_weights)
         bad = [c for c in codes if c not in DEFAULT_CODE_WEIGHTS]
         if not codes or bad:
@@ -147,7 +151,7 @@ class _Space:
         if any(c not in weights or not weights[c] >= 0 for c in codes) or sum(weights[c] for c in codes) <= 0:
             raise ValueError(f"code_weights: need a weight >= 0 for each of the codes {codes}, got {code_weights!r}")
         self.codes, self.code_w = tuple(codes), [float(weights[c]) for c in codes]
-        all_locs = fault_locations(case)
+        all_locs = fault_locations(case) if known_locations is None else [tuple(x) for x in known_locations]
         self.locations = all_locs if locations is None else [tuple(x) for x in locations]
         unknown = [x for x in self.locations if x not in all_locs]
         if unknown or not self.locations:
@@ -155,12 +159,12 @@ class _Space:
         if not modes or any(m not in ("trip", "keep") for m in modes):
             raise ValueError(f"modes: need a non-empty subset of ('trip', 'keep'), got {modes!r}")
         self.modes = tuple(modes)
-        ops = [op for op in OPERATING_POINTS[case]
+        ops = [op for op in (OPERATING_POINTS[case] if points is None else points)
                if (load_scale is None or op[0] in load_scale) and (dispatch_scale is None or op[1] in dispatch_scale)
                and (substation_x_scale is None or op[2] in substation_x_scale)]
         if not ops:
             raise ValueError(f"load_scale/dispatch_scale/substation_x_scale: no calibrated operating point of {case} "
-                             f"matches (points: {OPERATING_POINTS[case]})")
+                             f"matches (points: {OPERATING_POINTS[case] if points is None else points})")
         self.nominal = [op for op in ops if op == NOMINAL]
         self.stressed = [op for op in ops if op != NOMINAL]
         if not 0.0 <= nominal_share <= 1.0:

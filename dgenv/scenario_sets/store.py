@@ -32,7 +32,7 @@ SPLITS = ("train", "val", "test")
 CASES = ("ieee37_2mt", "ieee37_3mt", "ieee37_mt_sofc", "aens")
 #: set name -> cases that ship it
 SET_CASES = {
-    "train": CASES, "val": CASES, "test": CASES,
+    "train": CASES, "val": CASES, "test": CASES, "test-ood": CASES,
     "table-4.8": ("ieee37_3mt",), "table-4.8-trip": ("ieee37_3mt",),
     "section-4.4.1": ("ieee37_2mt",), "section-4.4.2": ("ieee37_3mt",), "chapter-5": ("aens",),
 }
