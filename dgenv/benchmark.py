@@ -88,13 +88,16 @@ import numpy as np
 
 from .envs.observation import V_SCALE
 
-BUILTIN_POLICIES = ("no-pss", "fixed-pss", "ieee1547-trip", "mas", "random")
+BUILTIN_POLICIES = ("no-pss", "fixed-pss", "ieee1547-trip", "all-trip", "mas", "random")
 LEARNED_PREFIX = "ppo:"
-DEFAULT_POLICIES = "no-pss,fixed-pss,ieee1547-trip,mas,random"
-EPISODE_FIELDS = ("policy", "scenario", "index", "verdict", "stable", "j_lca", "online", "n_dgs", "les", "ens_kwh",
-                  "steps", "t_end", "decision_ms", "v_min_pu", "reward")
+DEFAULT_POLICIES = "no-pss,fixed-pss,ieee1547-trip,all-trip,mas,random"
+ANCHOR = "fixed-pss"                  # the score's 0 (run even when not asked for)
+SUMMARY_SCHEMA = 1
+EPISODE_FIELDS = ("policy", "scenario", "index", "verdict", "stable", "secure", "j_lca", "online", "n_dgs", "les",
+                  "ens_kwh", "steps", "t_end", "decision_ms", "v_min_pu", "reward", "cost", "e_gen_kwh", "e_ns_kwh",
+                  "trips", "rt_trips", "worst_kwh", "score", "family")
 SUMMARY_FIELDS = ("policy", "episodes", "j_lca_mean", "j_lca_lo", "j_lca_hi", "stable_share", "stable_lo",
-                  "stable_hi", "online_share", "les_total", "les_per_episode", "ens_kwh_mean", "ens_kwh_total",
+                  "stable_hi", "secure_share", "secure_lo", "secure_hi", "cost_mean", "online_share", "les_total", "les_per_episode", "ens_kwh_mean", "ens_kwh_total",
                   "decision_ms_mean", "return_mean", "return_lo", "return_hi")
 BOOTSTRAP_RESAMPLES = 2000
 POLICY_ENV_OPTIONS = ("allow_disconnect", "isolate")   # options of a learned policy's sidecar that its benchmark env honours
@@ -195,6 +198,36 @@ class IEEE1547Trip(_EnvPolicy):
                     held[j] = held[j] + self.period if bad else 0.0
                     trip = trip or held[j] >= t_max - 1e-9
             out[a] = self._legal(infos, a, self.trip) if trip else 0
+        return out
+
+
+class AllTrip(_EnvPolicy):
+    """Give up at the first sign of trouble: the case's own controller until a DG's own terminal
+    sees a sample outside IEEE 1547-2018's continuous-operation range (voltage below 0.88 pu or
+    above 1.10 pu; speed outside 58.8-61.2 Hz at 60 Hz, i.e. 0.98-1.02 pu; a fuel cell's speed is
+    fixed and not checked), then that DG is disconnected at once. The score's lower reference: it
+    never rides through anything."""
+
+    V_RANGE, W_RANGE = (0.88, 1.10), (58.8 / 60.0, 61.2 / 60.0)
+
+    def start(self, env, infos, index: int) -> None:
+        super().start(env, infos, index)
+        core = env.unwrapped.core
+        self.w, self.trip = env.unwrapped.cfg.obs_window, core.K + 1
+        self.fuel_cell = {a: bool(core.is_sofc[i]) for i, a in enumerate(core.agents)}
+
+    def __call__(self, obs, infos) -> dict:
+        from .envs.observation import W_SCALE
+
+        out = {}
+        for a, o in obs.items():
+            o = np.asarray(o, dtype=float)
+            v = 1.0 + V_SCALE * o[:self.w]
+            bad = bool((v < self.V_RANGE[0]).any() or (v > self.V_RANGE[1]).any())
+            if not self.fuel_cell[a]:
+                w = 1.0 + W_SCALE * o[self.w:2 * self.w]
+                bad = bad or bool((w < self.W_RANGE[0]).any() or (w > self.W_RANGE[1]).any())
+            out[a] = self._legal(infos, a, self.trip) if bad and infos[a]["connected"] else 0
         return out
 
 
@@ -326,6 +359,8 @@ def make_policy(name: str, case: str, seed: int = 0):
         return Constant(0)
     if name == "ieee1547-trip":
         return IEEE1547Trip()
+    if name == "all-trip":
+        return AllTrip()
     if name == "random":
         return RandomLegal(seed)
     if name == "mas":
@@ -344,10 +379,25 @@ def _p0_mw(env, obs0) -> dict:
     return {a: float(obs0[a][3 * w - 1]) * float(core.sn[i]) * mva for i, a in enumerate(core.agents)}
 
 
+def _tracker(env):
+    """The :class:`~dgenv.score.CostTracker` of ``env``'s episode core (made once per env)."""
+    from .score import CostTracker
+
+    core = env.unwrapped.core
+    tr = getattr(core, "_cost_tracker", None)
+    if tr is None:
+        tr = core._cost_tracker = CostTracker(core)
+    return tr
+
+
 def run_policy_episode(env, policy, scenario, index: int = 0, seed: int = 0) -> dict:
     """One episode of ``scenario`` in ``env`` under ``policy``; the per-episode metrics of the
     module docstring (``policy`` and ``index`` fields left to the caller)."""
+    from .scenario_sets.sampling import family_key
+
     obs, infos = env.reset(seed=seed, options={"scenario": scenario})
+    tracker = _tracker(env)
+    tracker.start([0])
     agents = list(env.possible_agents)
     cfg = env.unwrapped.cfg
     w, horizon = cfg.obs_window, cfg.horizon
@@ -362,6 +412,7 @@ def run_policy_episode(env, policy, scenario, index: int = 0, seed: int = 0) -> 
         actions = policy(obs, infos)
         spent += time.perf_counter() - t0
         obs, rewards, _, _, infos = env.step(actions)
+        tracker.after_step([0])
         reward += float(sum(rewards.values()))
         steps += 1
         for a, inf in infos.items():
@@ -380,11 +431,15 @@ def run_policy_episode(env, policy, scenario, index: int = 0, seed: int = 0) -> 
             if connected[a]:
                 offline[a] = horizon - t_end
     ens = sum(max(p0[a], 0.0) * max(s, 0.0) for a, s in offline.items()) / 3.6   # MW s -> kWh
-    return {"scenario": scenario.id, "verdict": verdict, "stable": verdict == "stable",
-            "j_lca": float(sum(last[a]["j_lca"] for a in agents)), "online": sum(connected.values()),
+    cost = tracker.terms(0)
+    online = sum(connected.values())
+    return {"scenario": scenario.id, "family": family_key(scenario), "verdict": verdict,
+            "stable": verdict == "stable", "secure": verdict == "stable" and online == len(agents),
+            "j_lca": float(sum(last[a]["j_lca"] for a in agents)), "online": online,
             "n_dgs": len(agents), "les": sum(bool(last[a]["les"]) for a in agents), "ens_kwh": float(ens),
             "steps": steps, "t_end": t_end, "decision_ms": 1e3 * spent / max(steps, 1), "v_min_pu": v_min,
-            "reward": reward}
+            "reward": reward, "cost": cost["cost"], "e_gen_kwh": cost["e_gen_kwh"], "e_ns_kwh": cost["e_ns_kwh"],
+            "trips": cost["trips"], "rt_trips": cost["rt_trips"], "worst_kwh": cost["worst_kwh"]}
 
 
 def evaluate(env, policy, scenarios, seed: int = 0, progress=None, name: str = "") -> list:
@@ -433,8 +488,11 @@ def summarise(rows: list, seed: int = 0) -> dict:
     steps = sum(r["steps"] for r in rows)
     ret = [r["reward"] for r in rows]
     rlo, rhi = bootstrap_ci(ret, seed)
+    sec = sum(r["secure"] for r in rows)
+    clo, chi = wilson_ci(sec, n)
     return {"policy": rows[0]["policy"], "episodes": n, "j_lca_mean": float(np.mean(j)), "j_lca_lo": lo,
-            "j_lca_hi": hi, "stable_share": k / n, "stable_lo": slo, "stable_hi": shi,
+            "j_lca_hi": hi, "stable_share": k / n, "stable_lo": slo, "stable_hi": shi, "secure_share": sec / n,
+            "secure_lo": clo, "secure_hi": chi, "cost_mean": float(np.mean([r["cost"] for r in rows])),
             "online_share": sum(r["online"] for r in rows) / sum(r["n_dgs"] for r in rows), "les_total": les,
             "les_per_episode": les / n, "ens_kwh_mean": float(np.mean([r["ens_kwh"] for r in rows])),
             "ens_kwh_total": float(sum(r["ens_kwh"] for r in rows)),
@@ -447,7 +505,7 @@ def _write_csv(path: Path, fields, rows) -> None:
     from .atomic import write_text_atomic
 
     buf = io.StringIO()
-    wr = csv.DictWriter(buf, fieldnames=list(fields))
+    wr = csv.DictWriter(buf, fieldnames=list(fields), extrasaction="ignore")
     wr.writeheader()
     wr.writerows(rows)
     write_text_atomic(path, buf.getvalue())
@@ -465,7 +523,21 @@ def markdown_table(summary: list) -> str:
     return head + "\n".join(lines) + "\n"
 
 
-def _plot(summary: list, path: Path, title: str) -> None:
+def score_table(scores: dict, against: str) -> str:
+    """The score fields (``summary.json``) as a markdown table."""
+    def iv(d, fmt):
+        return "-" if d is None else f"{d['value']:{fmt}} [{d['lo']:{fmt}}, {d['hi']:{fmt}}]"
+
+    head = (f"| policy | secure share [95 % CI] | stable share [95 % CI] | cost mean, kWh-eq. [95 % CI] | score mean "
+            f"[95 % CI] | score IQM [95 % CI] | P(improvement over {against}) [95 % CI] |\n"
+            "| --- | --- | --- | --- | --- | --- | --- |\n")
+    lines = [f"| {p} | {iv(d['secure_share'], '.3f')} | {iv(d['stable_share'], '.3f')} | {iv(d['cost_mean'], '.4f')} | "
+             f"{iv(d['score_mean'], '.1f')} | {iv(d['score_iqm'], '.1f')} | {iv(d['prob_improvement'], '.3f')} |"
+             for p, d in scores.items()]
+    return head + "\n".join(lines) + "\n"
+
+
+def _plot(summary: list, path: Path, title: str, scores: dict = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -473,16 +545,25 @@ def _plot(summary: list, path: Path, title: str) -> None:
 
     names = [s["policy"] for s in summary]
     x = np.arange(len(names))
-    fig, axes = plt.subplots(1, 2, figsize=(max(8.0, 1.6 * len(names) + 2), 4.0))
-    for ax, key, lo, hi, label in ((axes[0], "j_lca_mean", "j_lca_lo", "j_lca_hi", "mean J_LCA, pu² s"),
-                                   (axes[1], "stable_share", "stable_lo", "stable_hi", "stable share")):
-        m = np.array([s[key] for s in summary])
-        err = np.array([[m[i] - summary[i][lo] for i in range(len(m))], [summary[i][hi] - m[i] for i in range(len(m))]])
+    panels = [("j_lca_mean", "j_lca_lo", "j_lca_hi", "mean J_LCA, pu² s"),
+              ("stable_share", "stable_lo", "stable_hi", "stable share"),
+              ("secure_share", "secure_lo", "secure_hi", "secure share (stable, every DG online)")]
+    rows = [dict(s) for s in summary]
+    if scores and all(scores[n]["score_iqm"] is not None for n in names):
+        for r in rows:
+            d = scores[r["policy"]]["score_iqm"]
+            r["iqm"], r["iqm_lo"], r["iqm_hi"] = d["value"], d["lo"], d["hi"]
+        panels.append(("iqm", "iqm_lo", "iqm_hi", "score IQM (fixed PSS 0, oracle 100)"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(max(5.0, 0.8 * len(names) + 1.5) * len(panels), 4.2))
+    for ax, (key, lo, hi, label) in zip(axes, panels):
+        m = np.array([r[key] for r in rows])
+        err = np.array([[m[i] - rows[i][lo] for i in range(len(m))], [rows[i][hi] - m[i] for i in range(len(m))]])
         ax.bar(x, m, yerr=np.maximum(err, 0.0), capsize=4, color="tab:blue")
         ax.set_xticks(x, names, rotation=30, ha="right")
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
-    axes[1].set_ylim(0, 1.05)
+        if "share" in key:
+            ax.set_ylim(0, 1.05)
     fig.suptitle(title + " (bars: 95 % intervals)")
     fig.tight_layout()
     tmp = path.with_name(path.name + ".tmp.png")
@@ -491,9 +572,19 @@ def _plot(summary: list, path: Path, title: str) -> None:
     os.replace(tmp, path)
 
 
-def _report(env_name, case, set_name, n, seed, summary, failure_shared=False) -> str:
+def _report(env_name, case, set_name, n, seed, summary, failure_shared=False, scores=None, against=ANCHOR) -> str:
     shared = (" Reward with the cooperative failure penalty (`failure_shared=True`: a failure charges every DG "
               "of the episode)." if failure_shared else "")
+    score_part = ""
+    if scores:
+        score_part = ("\n## Scores\n\n" + score_table(scores, against)
+                      + "\nSecure: stable at the horizon with every DG online. Cost (`dgenv/envs/cost.py`): lost "
+                        "generation + 10 x load not served, both to the horizon, + J_LCA x w_j + a DG's "
+                        "whole-horizon generation for every trip inside the IEEE 1547-2018 Category III "
+                        "ride-through region. Score per episode: fixed PSS 0, the headroom oracle 100, -100 at "
+                        "the cost of losing everything at the onset (`dgenv/score.py`; '-' without a "
+                        "headroom file). IQM: the 25 %-trimmed mean. Intervals of cost, score and "
+                        "probability of improvement: percentile bootstrap over scenario families.\n")
     return (f"# Benchmark: {env_name} on the `{set_name}` set\n\n"
             f"Case `{case}`, {n} scenarios (the same for every policy), seed {seed}.{shared}\n\n"
             + markdown_table(summary)
@@ -501,22 +592,90 @@ def _report(env_name, case, set_name, n, seed, summary, failure_shared=False) ->
               "episode fails, so read it with the stable share; interval of J_LCA: percentile bootstrap of the "
               "mean; stable share: Wilson interval; DGs online: breakers closed at the end over all DGs; ENS: DG "
               "power at reset x time from disconnection (or failure) to the horizon; decision time: the policy's "
-              "wall time per control interval.\n\n![benchmark](benchmark.png)\n")
+              "wall time per control interval.\n" + score_part + "\n![benchmark](benchmark.png)\n")
+
+
+def load_headroom(path, scenario_ids) -> dict:
+    """The oracle's per-scenario episode rows of a ``dgenv headroom`` file (``headroom.json``),
+    keyed by scenario id; ``ValueError`` names a missing file, a bad format or a scenario of the
+    benchmark the file does not cover."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"headroom: no file {str(path)!r} (write one with: dgenv headroom ENV --scenarios SET --out DIR)")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"headroom: {path} is not JSON ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != "dgenv-headroom":
+        raise ValueError(f"headroom: {path} is not a dgenv headroom file (field 'format')")
+    rows = {r["scenario"]: r for r in data.get("episodes", []) if r.get("policy") == "oracle"}
+    missing = [sid for sid in scenario_ids if sid not in rows]
+    if missing:
+        raise ValueError(f"headroom: {path} has no oracle result for {len(missing)} benchmark scenarios "
+                         f"(first: {missing[0]})")
+    return rows
+
+
+def add_scores(episodes: list, anchor_rows: list, oracle: dict = None) -> None:
+    """Write each episode's normalised ``score`` (:func:`dgenv.score.normalised_scores`) against
+    the anchor (fixed PSS) rows of the same scenarios and the ``oracle`` rows (by scenario id);
+    without an oracle the score is None."""
+    from .envs.cost import W_ENS
+    from .score import normalised_scores
+
+    fixed = {r["scenario"]: r for r in anchor_rows}
+    for r in episodes:
+        if oracle is None:
+            r["score"] = None
+            continue
+        f = fixed[r["scenario"]]
+        worst = max(f["worst_kwh"] + W_ENS * f["e_ns_kwh"], f["cost"])
+        r["score"] = float(normalised_scores([r["cost"]], [f["cost"]], [oracle[r["scenario"]]["cost"]], [worst])[0])
+
+
+def score_summary(rows: list, against_rows: list, seed: int = 0) -> dict:
+    """The score fields of one policy (``summary.json``): shares with Wilson intervals; cost,
+    score mean and IQM, probability of improvement and paired cost difference over the
+    ``against`` policy, with intervals from a bootstrap over scenario families."""
+    from .score import family_bootstrap, interval, iqm, prob_improvement, share
+
+    fam = [r["family"] for r in rows]
+    cost = [r["cost"] for r in rows]
+    ref = {r["scenario"]: r["cost"] for r in against_rows}
+    ref_cost = [ref[r["scenario"]] for r in rows]
+    out = {"episodes": len(rows), "secure_share": share([r["secure"] for r in rows]),
+           "stable_share": share([r["stable"] for r in rows]),
+           "cost_mean": interval(family_bootstrap(np.mean, [cost], fam, seed)),
+           "prob_improvement": interval(family_bootstrap(lambda x, y: prob_improvement(-x, -y), [cost, ref_cost],
+                                                         fam, seed)),
+           "paired_cost_diff": interval(family_bootstrap(lambda x, y: np.mean(x - y), [cost, ref_cost], fam, seed))}
+    if all(r.get("score") is not None for r in rows):
+        sc = [r["score"] for r in rows]
+        out["score_mean"] = interval(family_bootstrap(np.mean, [sc], fam, seed))
+        out["score_iqm"] = interval(family_bootstrap(iqm, [sc], fam, seed))
+    else:
+        out["score_mean"] = out["score_iqm"] = None
+    return out
 
 
 def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "test", out_dir=None, n: int = None,
-                  seed: int = 0, progress: bool = True, torch_threads: int = 1, failure_shared: bool = False) -> dict:
+                  seed: int = 0, progress: bool = True, torch_threads: int = 1, failure_shared: bool = False,
+                  against: str = ANCHOR, headroom=None) -> dict:
     """Run every policy of ``policies`` on the scenarios of frozen set ``scenarios`` of the case of
     ``env_name`` (a case, module name or Gymnasium id; ``n``: the first ``n`` scenarios only);
-    write ``out_dir``'s CSV files, report and plot (when ``out_dir`` is given). ``torch_threads``:
-    torch's intra-op threads during the run (restored afterwards; None leaves them), 1 by default
-    because the learned policies' and the MAS classifiers' small networks run several times
-    slower with more threads on a busy machine. ``failure_shared``: build the environments with
-    the cooperative failure penalty (``failure_shared=True, agent_death=False``; only the reward
-    changes).
+    write ``out_dir``'s CSV files, report, plot and ``summary.json`` (when ``out_dir`` is given).
+    ``torch_threads``: torch's intra-op threads during the run (restored afterwards; None leaves
+    them), 1 by default because the learned policies' and the MAS classifiers' small networks run
+    several times slower with more threads on a busy machine. ``failure_shared``: build the
+    environments with the cooperative failure penalty (``failure_shared=True,
+    agent_death=False``; only the reward changes). ``against``: the reference policy of the paired
+    comparison (one of ``policies`` or the anchor ``fixed-pss``, which always runs). ``headroom``:
+    a ``dgenv headroom`` file (``headroom.json``) for the same set: its oracle rows give the
+    score's 100 and an ``oracle`` row (without it the normalised score is None).
 
-    Returns ``{"summary": [per-policy rows], "episodes": [per-episode rows], "scenarios": [ids],
-    "files": {name: path}}``. ``ValueError`` names a bad policy, set or ``n``.
+    Returns ``{"summary": [per-policy rows], "scores": {policy: score fields}, "episodes":
+    [per-episode rows], "scenarios": [ids], "files": {name: path}}``. ``ValueError`` names a bad
+    policy, set, ``n``, ``against`` or headroom file.
     """
     from .envs import info_for, make_parallel
     from .scenarios import get_set
@@ -525,13 +684,17 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
     case = info_for(env_name).case
     if not isinstance(failure_shared, (bool, np.bool_)):
         raise ValueError(f"failure_shared: must be True or False, got {failure_shared!r}")
+    if against not in names and against != ANCHOR:
+        raise ValueError(f"against: {against!r} is not one of the policies ({', '.join(names)}) nor {ANCHOR}")
     shared = {"failure_shared": True, "agent_death": False} if failure_shared else {}
     if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
         raise ValueError(f"n: must be a positive integer or None, got {n!r}")
     scns = list(get_set(scenarios, case))
     if n is not None:
         scns = scns[:int(n)]
-    made = [(name, make_policy(name, case, seed)) for name in names]
+    oracle = load_headroom(headroom, [s.id for s in scns]) if headroom is not None else None
+    runs = names if ANCHOR in names else names + [ANCHOR]
+    made = [(name, make_policy(name, case, seed)) for name in runs]
     envs = {}
 
     def env_for(pol):
@@ -557,47 +720,67 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(made) * len(scns), desc=f"benchmark {case}", unit="episode")
-    episodes, summary = [], []
+    by_policy = {}
     try:
         for name, pol in made:
-            rows = evaluate(env_for(pol), pol, scns, seed, bar, name)
-            episodes += rows
-            summary.append(summarise(rows, seed))
+            by_policy[name] = evaluate(env_for(pol), pol, scns, seed, bar, name)
     finally:
         torch.set_num_threads(threads)
         if bar is not None:
             bar.close()
         for e in envs.values():
             e.close()
-    result = {"summary": summary, "episodes": episodes, "scenarios": [s.id for s in scns], "files": {}}
+    shown = names + (["oracle"] if oracle is not None else [])
+    if oracle is not None:
+        by_policy["oracle"] = [{**oracle[s.id], "policy": "oracle", "index": i} for i, s in enumerate(scns)]
+    for name in shown:
+        add_scores(by_policy[name], by_policy[ANCHOR], oracle)
+    episodes = [r for name in shown for r in by_policy[name]]
+    summary = [summarise(by_policy[name], seed) for name in shown]
+    scores = {name: score_summary(by_policy[name], by_policy[against], seed) for name in shown}
+    result = {"summary": summary, "scores": scores, "episodes": episodes, "scenarios": [s.id for s in scns],
+              "files": {}}
     if out_dir is not None:
         from .atomic import write_text_atomic
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         files = {"benchmark.csv": out / "benchmark.csv", "per_episode.csv": out / "per_episode.csv",
-                 "report.md": out / "report.md", "benchmark.png": out / "benchmark.png"}
+                 "summary.json": out / "summary.json", "report.md": out / "report.md",
+                 "benchmark.png": out / "benchmark.png"}
         _write_csv(files["benchmark.csv"], SUMMARY_FIELDS, summary)
         _write_csv(files["per_episode.csv"], EPISODE_FIELDS, episodes)
+        write_text_atomic(files["summary.json"], json.dumps(
+            _summary_json(env_name, case, scenarios, len(scns), seed, against, headroom, scores), indent=1) + "\n")
         write_text_atomic(files["report.md"], _report(env_name, case, scenarios, len(scns), seed, summary,
-                                                    bool(failure_shared)))
-        _plot(summary, files["benchmark.png"], f"{case}, {scenarios} set, {len(scns)} scenarios")
+                                                    bool(failure_shared), scores, against))
+        _plot(summary, files["benchmark.png"], f"{case}, {scenarios} set, {len(scns)} scenarios", scores)
         result["files"] = {k: str(v) for k, v in files.items()}
     return result
+
+
+def _summary_json(env_name, case, set_name, n, seed, against, headroom, scores) -> dict:
+    from .score import case_weights
+
+    return {"format": "dgenv-benchmark-summary", "schema_version": SUMMARY_SCHEMA, "env": env_name, "case": case,
+            "scenarios": set_name, "episodes": n, "seed": seed, "against": against,
+            "headroom": None if headroom is None else str(headroom),
+            "cost_weights": case_weights(case, 5.0).to_dict(), "policies": scores}
 
 
 def cmd_benchmark(args) -> int:
     """The ``dgenv benchmark`` command (see :func:`add_cli`)."""
     res = run_benchmark(args.env, args.policies, args.scenarios, args.out, args.n, args.seed, not args.quiet,
-                        failure_shared=args.failure_shared)
+                        failure_shared=args.failure_shared, against=args.against, headroom=args.headroom)
     print(markdown_table(res["summary"]), end="")
+    print(score_table(res["scores"], args.against), end="")
     print(f"wrote {res['files']['report.md']}")
     return 0
 
 
 def add_cli(sub) -> None:
     """Register ``dgenv benchmark ENV --policies ... --scenarios SET --out DIR [--n N] [--seed S]
-    [--failure-shared]``."""
+    [--failure-shared] [--against POLICY] [--headroom FILE]``."""
     p = sub.add_parser("benchmark", help="run policies on the same frozen scenarios; CSV, markdown table, plot")
     p.add_argument("env", help="environment: case, module (ieee37_3mt_v0) or Gymnasium id")
     p.add_argument("--policies", default=DEFAULT_POLICIES,
@@ -610,4 +793,9 @@ def add_cli(sub) -> None:
     p.add_argument("--failure-shared", dest="failure_shared", action="store_true",
                    help="environments with the cooperative failure penalty (failure_shared=True, agent_death=False): "
                         "a failure charges every DG of the episode; only the reward/return change")
+    p.add_argument("--against", default=ANCHOR,
+                   help=f"reference policy of the paired comparison (default: {ANCHOR}, which always runs)")
+    p.add_argument("--headroom", default=None,
+                   help="a dgenv headroom file (DIR/headroom.json) of the same set: the score's oracle anchor "
+                        "and an 'oracle' row (without it the normalised score is not computed)")
     p.set_defaults(func=cmd_benchmark)

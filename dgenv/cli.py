@@ -1,5 +1,6 @@
 """Command line: ``dgenv simulate``, ``dgenv case show|export|list``, ``dgenv cct``, ``dgenv design``,
-``dgenv eig``, ``dgenv database``, ``dgenv play``, ``dgenv benchmark``, ``dgenv reproduce``, ``dgenv bench``."""
+``dgenv eig``, ``dgenv database``, ``dgenv play``, ``dgenv benchmark``, ``dgenv headroom``, ``dgenv reproduce``,
+``dgenv bench``."""
 
 from __future__ import annotations
 
@@ -247,6 +248,10 @@ def main(argv=None) -> int:
     from .benchmark import add_cli as add_benchmark_cli
 
     add_benchmark_cli(sub)
+
+    from .headroom import add_cli as add_headroom_cli
+
+    add_headroom_cli(sub)
 
     p = sub.add_parser("reproduce", help="reproduce a study of the dissertation (report, CSV, figures)")
     p.add_argument("name", help="study name, e.g. section-4.2")

@@ -1,0 +1,90 @@
+"""dgenv headroom: the hindsight oracle, its files, and the benchmark's scores against it."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dgenv.benchmark import run_benchmark, run_policy_episode, Constant
+from dgenv.envs import make_parallel
+from dgenv.headroom import SEGMENTS, decode, encode, run_headroom, seed_schedules
+from dgenv.scenarios import get_set
+
+ENV = "ieee37_3mt_v0"
+N = 3
+
+
+@pytest.fixture(scope="module")
+def head(tmp_path_factory):
+    out = tmp_path_factory.mktemp("headroom")
+    return run_headroom(ENV, "test", out, n=N, particles=6, generations=1, seed=0, progress=False), out
+
+
+def test_encoding_round_trip():
+    s = seed_schedules(5, 3, 1, 0.1)
+    back = decode(encode(s, 5), 5, 3, 0.02)
+    assert np.array_equal(back.setting, s.setting)
+    assert np.array_equal(np.isfinite(back.trip), np.isfinite(s.trip))
+    fin = np.isfinite(s.trip)
+    assert np.allclose(back.trip[fin], np.maximum(s.trip[fin], 0.02 * np.round(1e-3 / 0.02)), atol=0.02)
+    assert s.setting.shape == (len(s), 3, len(SEGMENTS) - 1)
+
+
+def test_files_and_fields(head):
+    res, out = head
+    for name in ("headroom.json", "headroom.md", "headroom.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0
+    data = json.loads((out / "headroom.json").read_text())
+    assert data["format"] == "dgenv-headroom" and data["schema_version"] == 1 and data["n"] == N
+    for p in ("fixed-pss", "no-pss", "oracle"):
+        for key in ("secure_share", "stable_share", "cost_mean"):
+            d = data["policies"][p][key]
+            assert d["lo"] <= d["value"] <= d["hi"]
+    for key in ("headroom_secure_share", "headroom_stable_share", "headroom_cost"):
+        assert set(data[key]) == {"value", "lo", "hi"}
+    md = (out / "headroom.md").read_text()
+    assert "| oracle |" in md and "Headroom" in md
+
+
+def test_oracle_never_worse_than_fixed_and_matches_the_env(head):
+    res, _ = head
+    rows = {p: [r for r in res["episodes"] if r["policy"] == p] for p in ("fixed-pss", "no-pss", "oracle")}
+    for f, o in zip(rows["fixed-pss"], rows["oracle"]):
+        assert o["cost"] <= f["cost"] + 1e-12
+    # the search's fixed-PSS episodes are the benchmark's own (same core rules, same cost)
+    scns = list(get_set("test", "ieee37_3mt"))[:N]
+    env = make_parallel("ieee37_3mt", scenarios=scns, agent_death=False)
+    for s, f in zip(scns, rows["fixed-pss"]):
+        row = run_policy_episode(env, Constant(0), s)
+        assert row["verdict"] == f["verdict"]
+        assert row["cost"] == pytest.approx(f["cost"], rel=1e-9, abs=1e-12)
+    gain = np.array([f["cost"] - o["cost"] for f, o in zip(rows["fixed-pss"], rows["oracle"])])
+    assert res["headroom_cost"]["value"] == pytest.approx(gain.sum() / sum(r["cost"] for r in rows["fixed-pss"]))
+
+
+def test_benchmark_scores_against_the_oracle(head, tmp_path):
+    _, out = head
+    res = run_benchmark(ENV, "fixed-pss,all-trip,random", "test", tmp_path, n=N, seed=0, progress=False,
+                        headroom=out / "headroom.json")
+    sc = res["scores"]
+    assert set(sc) == {"fixed-pss", "all-trip", "random", "oracle"}
+    assert sc["fixed-pss"]["score_mean"]["value"] == 0.0
+    assert sc["random"]["score_mean"]["value"] < 0 and sc["all-trip"]["score_mean"]["value"] < 0
+    assert sc["oracle"]["score_mean"]["value"] >= 0
+    data = json.loads((tmp_path / "summary.json").read_text())
+    assert data["format"] == "dgenv-benchmark-summary" and data["against"] == "fixed-pss"
+    for p in ("fixed-pss", "all-trip", "random", "oracle"):
+        for key in ("secure_share", "stable_share", "score_mean", "score_iqm", "prob_improvement"):
+            d = data["policies"][p][key]
+            assert d["lo"] <= d["value"] + 1e-12 and d["value"] <= d["hi"] + 1e-12
+    with pytest.raises(ValueError, match="headroom"):
+        run_benchmark(ENV, "fixed-pss", "test", None, n=N + 1, progress=False, headroom=out / "headroom.json")
+    with pytest.raises(ValueError, match="against"):
+        run_benchmark(ENV, "fixed-pss", "test", None, n=1, progress=False, against="mas")
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="particles"):
+        run_headroom(ENV, "test", None, n=1, particles=-1, progress=False)
+    with pytest.raises(ValueError, match="n:"):
+        run_headroom(ENV, "test", None, n=0, progress=False)
