@@ -34,8 +34,8 @@ import math
 
 import numpy as np
 
-from .envs.cost import (CostWeights, blackout_load_mw, cost_weights, dead_load_mw, episode_cost, trip_permitted,
-                        update_held, RIDE_THROUGH_V, KWH_PER_MWS)
+from .envs.cost import (CostWeights, blackout_load_mw, cost_weights, dead_load_mw, episode_cost, j_cost_kwh,
+                        trip_permitted, update_held, RIDE_THROUGH_V, KWH_PER_MWS)
 
 SCORE_FIXED, SCORE_ORACLE, SCORE_FLOOR = 0.0, 100.0, -100.0
 DELTA_SHARE = 0.01                 # no-headroom floor of the score's denominators, share of c_worst
@@ -153,22 +153,42 @@ class CostTracker:
         return mw
 
     def _close(self, b) -> None:
-        """Charge what is left of the horizon when the episode of slot ``b`` ends."""
+        """Charge what is left of the horizon when the episode of slot ``b`` ends: the DGs lost,
+        and the load not served as the scenario's remaining switching (a fault still to be cleared
+        by opening its line, say) would leave it."""
         c = self.core
         left = max(self.H - c.steps[b] * self.T, 0.0)
         e = c.entry[b]
-        if str(c.verdict[b]) in FAILURES:
-            self.e_gen[b] += self.p0[b].sum() * left * KWH_PER_MWS
-            self.e_ns[b] += blackout_load_mw(e.system, e.sim._cond[b]) * left * KWH_PER_MWS
-        else:
-            self.e_gen[b] += (self.p0[b] * ~c.connected[b]).sum() * left * KWH_PER_MWS
-            self.e_ns[b] += self._dead_mw(b) * left * KWH_PER_MWS
+        failed = str(c.verdict[b]) in FAILURES
+        lost = self.p0[b].sum() if failed else (self.p0[b] * ~c.connected[b]).sum()
+        self.e_gen[b] += lost * left * KWH_PER_MWS
+        self.e_ns[b] += self._remaining_dead_mws(e, b, left, blackout_load_mw if failed else dead_load_mw) * KWH_PER_MWS
         self.closed[b] = True
+
+    @staticmethod
+    def _remaining_dead_mws(e, b, left, dead) -> float:
+        """MW s of load ``dead`` (a function of the network state) from now to ``left`` s ahead,
+        following the scenario's pending line, load and machine switching."""
+        sim, sys_ = e.sim, e.system
+        t, t_end = sim.t, sim.t + left
+        cond, total = sim._cond[b], 0.0
+        for t_a, act in sim._pending[b]:
+            if act[0] not in ("line", "load", "gen"):
+                continue
+            if t_a >= t_end:
+                break
+            if t_a > t:
+                total += dead(sys_, cond) * (t_a - t)
+                t = t_a
+            cond = sys_.apply(cond, act)
+        return total + dead(sys_, cond) * max(t_end - t, 0.0)
 
     def terms(self, b: int) -> dict:
         """The cost terms and cost of the finished episode in slot ``b`` (kWh, pu^2 s)."""
         t = {"e_gen_kwh": float(self.e_gen[b]), "e_ns_kwh": float(self.e_ns[b]),
-             "j_lca": float(self.core.j_lca[b].sum()), "rt_trip_kwh": float(self.rt[b]),
+             "j_lca": float(self.core.j_lca[b].sum()),
+             "j_cost_kwh": float(j_cost_kwh(self.core.j_lca[b], self.p0[b], self.weights).sum()),
+             "rt_trip_kwh": float(self.rt[b]),
              "rt_trips": int(self.rt_trips[b]), "trips": int(self.trips[b]), "worst_kwh": float(self.worst[b])}
         t["cost"] = episode_cost(t, self.weights)
         return t

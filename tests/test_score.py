@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dgenv.envs.cost import RIDE_THROUGH_V, cost_weights, episode_cost, trip_permitted, update_held
+from dgenv.envs.cost import RIDE_THROUGH_V, cost_weights, episode_cost, j_cost_kwh, trip_permitted, update_held
 from dgenv.score import family_bootstrap, iqm, normalised_scores, prob_improvement, share
 
 
@@ -32,8 +32,11 @@ def test_cost_weights_and_cost():
     assert w.w_j == pytest.approx(1e4 * 0.125 / 3.6)           # w_speed / w_offline x mean MW, kWh per pu^2 s
     ship = cost_weights("aens", [0.05, 0.05], 5.0)
     assert ship.w_j == pytest.approx(200 * 0.05 / 3.6)
-    c = episode_cost({"e_gen_kwh": 0.1, "e_ns_kwh": 0.01, "j_lca": 1e-4, "rt_trip_kwh": 0.2}, w)
-    assert c == pytest.approx(0.1 + 0.2 + 10 * 0.01 + w.w_j * 1e-4)
+    jc = j_cost_kwh([1e-4, 1e-2, 0.0], [0.125, 0.125, 0.125], w)
+    assert jc[0] == pytest.approx(w.w_j * 1e-4)
+    assert jc[1] == pytest.approx(0.125 * 5.0 / 3.6)            # capped at the DG's whole-horizon generation
+    c = episode_cost({"e_gen_kwh": 0.1, "e_ns_kwh": 0.01, "j_cost_kwh": float(jc.sum()), "rt_trip_kwh": 0.2}, w)
+    assert c == pytest.approx(0.1 + 0.2 + 10 * 0.01 + jc.sum())
     with pytest.raises(ValueError, match="horizon"):
         cost_weights("ieee37_3mt", [0.1], 0.0)
 

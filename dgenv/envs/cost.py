@@ -4,7 +4,7 @@ One number per episode, in kWh-equivalent, that a controller should make small a
 giving up cannot make small. It is the score's cost (:mod:`dgenv.score`) and, per control
 interval, the reward of the v1 tasks. Every term is charged to the horizon ``H``:
 
-``cost = w_gen * E_gen + w_ens * E_ns + w_j * J_LCA + sum over trips inside the ride-through region of w_gen * P0_i * H``
+``cost = w_gen * E_gen + w_ens * E_ns + sum_i min(w_j * J_i, w_gen * P0_i * H) + sum over trips inside the ride-through region of w_gen * P0_i * H``
 
 - ``E_gen`` (kWh): generation lost, ``sum_i P0_i * T_off,i`` with ``P0_i`` DG ``i``'s real power at
   the episode's start and ``T_off,i`` the time from its disconnection to the horizon. A failure
@@ -22,7 +22,11 @@ interval, the reward of the v1 tasks. Every term is charged to the horizon ``H``
   eq. 4.7). ``w_j`` converts it with the environments' own exchange rate between speed deviation
   and offline time (``w_speed / w_offline`` of :mod:`dgenv.envs.reward`: 1e4 s per pu^2 s on the
   feeders, 200 on the ship) at the case's mean DG dispatch: ``w_j = (w_speed / w_offline) *
-  mean_i P0_i / 3600`` kWh per pu^2 s.
+  mean_i P0_i / 3600`` kWh per pu^2 s. A DG's J term is capped at its whole-horizon generation
+  ``w_gen * P0_i * H``: a DG cannot cost more by its swings than losing it would. Without the cap
+  an island whose frequency drifts for seconds before its protection clears it (``(omega - 1)^2``
+  of 0.05^2 for 3 s: 0.0075 pu^2 s, 2.6 kWh-eq. on ``ieee37_3mt``, five times the DGs' whole
+  generation) made tripping everything at the onset the cheapest schedule on average.
 - Ride-through trips: a disconnection ordered while the DG's terminal voltage and frequency lie
   in a region where IEEE Std 1547-2018 (abnormal operating performance Category III, Tables 16
   and 19) requires the DG to ride through costs its whole-horizon generation once more,
@@ -130,9 +134,18 @@ def _load_mw(system, cond, dead) -> float:
     return total
 
 
+def j_cost_kwh(j_per_dg, p0_mw, weights: CostWeights) -> np.ndarray:
+    """Each DG's J term, kWh-eq.: ``min(w_j * J_i, w_gen * P0_i * H)`` (``J_i`` pu^2 s, ``P0_i`` MW;
+    arrays over the DGs, or with leading batch axes)."""
+    j = np.asarray(j_per_dg, dtype=float)
+    cap = weights.w_gen * np.maximum(np.asarray(p0_mw, dtype=float), 0.0) * weights.rt_trip_s * KWH_PER_MWS
+    return np.minimum(weights.w_j * j, cap)
+
+
 def episode_cost(terms: dict, weights: CostWeights) -> float:
-    """The cost (kWh-equivalent) of an episode's ``terms``: ``e_gen_kwh``, ``e_ns_kwh``, ``j_lca``
-    (pu^2 s) and ``rt_trip_kwh`` (the summed ``P0_i * rt_trip_s`` of the trips inside the
-    ride-through region, kWh)."""
+    """The cost (kWh-equivalent) of an episode's ``terms``: ``e_gen_kwh``, ``e_ns_kwh``,
+    ``j_cost_kwh`` (the capped J terms summed over the DGs, :func:`j_cost_kwh`) and
+    ``rt_trip_kwh`` (the summed ``P0_i * rt_trip_s`` of the trips inside the ride-through region,
+    kWh)."""
     return float(weights.w_gen * (terms["e_gen_kwh"] + terms["rt_trip_kwh"]) + weights.w_ens * terms["e_ns_kwh"]
-                 + weights.w_j * terms["j_lca"])
+                 + terms["j_cost_kwh"])
