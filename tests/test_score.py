@@ -69,3 +69,30 @@ def test_family_bootstrap_resamples_families():
     value, lo, hi = family_bootstrap(np.mean, [x], fam, seed=1, resamples=500)
     assert value == pytest.approx(0.1)
     assert lo == 0.0 and hi == 1.0
+
+
+def test_tracker_charges_a_trip_to_the_horizon():
+    """A DG tripped at t = 0.2 s in an undisturbed feeder: its generation from then to the
+    horizon, once more for tripping inside the ride-through region, and no load lost."""
+    from dgenv.envs import make_parallel
+    from dgenv.scenarios import Scenario
+    from dgenv.score import CostTracker
+
+    scn = Scenario(id="quiet", case="ieee37_3mt", disturbances=())
+    env = make_parallel("ieee37_3mt", scenarios=[scn], agent_death=False)
+    obs, infos = env.reset(seed=0)
+    core = env.unwrapped.core
+    tr = CostTracker(core)
+    tr.start([0])
+    trip = core.K + 1
+    for k in range(core.cfg.n_steps):
+        acts = {a: (trip if (k == 10 and a == "MT1") else 0) for a in env.agents}
+        env.step(acts)
+        tr.after_step([0])
+    t = tr.terms(0)
+    p0 = tr.p0[0, 0]
+    assert p0 > 0.1
+    assert t["trips"] == 1 and t["rt_trips"] == 1 and t["e_ns_kwh"] == 0.0
+    assert t["e_gen_kwh"] == pytest.approx(p0 * (5.0 - 0.2) / 3.6, rel=1e-9)
+    assert t["rt_trip_kwh"] == pytest.approx(p0 * 5.0 / 3.6, rel=1e-9)
+    assert t["cost"] == pytest.approx(t["e_gen_kwh"] + t["rt_trip_kwh"] + t["j_cost_kwh"])
