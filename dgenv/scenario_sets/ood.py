@@ -20,10 +20,10 @@ the ship (no substation, both turbines within 59 kW) only below: load 0.6 / 0.7,
 **Calibration.** ``cct_<case>__ood.csv`` (:func:`compute_ood_cct_table`, command
 ``python -m dgenv.scenario_sets --case CASE --cct-ood``): the same bisection and monotonicity
 check as the case's table (:func:`~dgenv.scenario_sets.calibration.batched_cct`), restricted
-to the new locations: bolted three-phase faults, both clearing modes, at every point of
-:data:`IN_RANGE_POINTS` and :data:`OOD_POINTS`; codes 1-3 and the fault resistances of
-:data:`~dgenv.scenario_sets.calibration.R_LEVELS` at the nominal point (scaled elsewhere,
-:meth:`~dgenv.scenario_sets.calibration.CctTable.estimate`).
+to the new locations: at every point of :data:`IN_RANGE_POINTS` and :data:`OOD_POINTS`, both
+clearing modes, bolted faults of codes 0-3 and three-phase faults through each resistance of
+:data:`~dgenv.scenario_sets.calibration.R_LEVELS`. Every CCT the set uses is thus tabulated
+(``cct_rule`` ``table``): the scaling rule of the case tables is not needed.
 
 **The draw** (:func:`draw_test_ood`): faults only (codes 0-3: a line or load loss has no end,
 and train already has every one), severity bands in the exact proportions of the other sets,
@@ -113,25 +113,22 @@ def table_points(case: str) -> tuple:
     return tuple(IN_RANGE_POINTS[case]) + tuple(OOD_POINTS[case])
 
 
-def _specs(op, locs) -> list:
-    """``(a, b, mode, code, r)`` to bisect at ``op``: every code and resistance at the nominal point."""
-    specs = [(a, b, m, 0, 0.0) for a, b in locs for m in MODES]
-    if op == NOMINAL:
-        specs += [(a, b, m, c, 0.0) for c in (1, 2, 3) for a, b in locs for m in MODES]
-        specs += [(a, b, m, 0, r) for r in R_LEVELS for a, b in locs for m in MODES]
-    return specs
+def _specs(locs) -> list:
+    """``(a, b, mode, code, r)`` bisected at every point: bolted faults of codes 0-3, and code 0
+    through each resistance of :data:`R_LEVELS` (pu)."""
+    specs = [(a, b, m, c, 0.0) for c in CODES for a, b in locs for m in MODES]
+    return specs + [(a, b, m, 0, r) for r in R_LEVELS for a, b in locs for m in MODES]
 
 
 def compute_ood_cct_table(case: str, progress=print) -> list:
     """Rows (the columns of :data:`~dgenv.scenario_sets.calibration.COLUMNS`) of ``cct_<case>__ood.csv``.
 
-    Simulates: 10-20 s per case on two cores. ``progress`` gets one line per point
+    Simulates: about a minute per case on two cores. ``progress`` gets one line per point
     with the elapsed wall time (s).
     """
     locs = ood_locations(case)
-    rows, start = [], time.perf_counter()
+    rows, start, specs = [], time.perf_counter(), _specs(locs)
     for i, op in enumerate(table_points(case)):
-        specs = _specs(op, locs)
         for (a, b, mode, code, r), (cct, above) in zip(specs, batched_cct(system_for(case, *op), specs)):
             rows.append({"load_scale": op[0], "dispatch_scale": op[1], "substation_x_scale": op[2], "code": code,
                          "r": r, "a": a, "b": b, "mode": mode, "cct_s": cct, "verdict_above": above})
