@@ -12,7 +12,8 @@ from dgenv.envs import make_parallel
 from dgenv.scenario_sets import build_sets, family_key, fault_locations, get_set, load_set_file, physical_key, \
     proportions, set_path
 from dgenv.scenario_sets.build import command, main
-from dgenv.scenario_sets.calibration import ABSOLUTE_CLEARING, BAND_RATIOS, MODES, OPERATING_POINTS, R_LEVELS
+from dgenv.scenario_sets.calibration import (ABSOLUTE_CLEARING, BAND_RATIOS, MODES, OPERATING_POINTS, R_LEVELS,
+                                             batched_cct)
 from dgenv.scenario_sets.ood import (IN_RANGE_POINTS, OOD_POINTS, SIZE, ood_cct_table, ood_locations, outside_grid,
                                      table_points)
 from dgenv.scenario_sets.sampling import expected_open_loop, severity_band
@@ -143,3 +144,12 @@ def test_environment_runs_an_ood_point_scenario():
         total += sum(rew.values())
         steps += 1
     assert steps == 20 and np.isfinite(total)
+
+
+def test_ood_table_recomputes_at_an_ood_point():
+    """Two rows of the ship's OOD table, bisected afresh, at an operating point outside its grid."""
+    op = (0.7, 0.8, 1.0)
+    specs = [(4, 3, "keep", 0, 0.0), (14, 13, "trip", 2, 0.0)]
+    got = batched_cct(system_for("aens", *op), specs)
+    assert got == [ood_cct_table("aens").get(op, c, r, a, b, m) for a, b, m, c, r in specs]
+    assert 0.0 < got[0][0] < 1.0

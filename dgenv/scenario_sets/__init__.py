@@ -20,8 +20,8 @@ from .sampling import BANDS, family_key, physical_key, sample_scenarios, severit
 from .store import (SET_CASES, SET_NAMES, SETS_VERSION, available_sets, find_scenario, get_set, load_set_file,
                     pick_scenario, proportions, set_path, write_set_file)
 
-__all__ = ["BANDS", "CctTable", "IN_RANGE_POINTS", "OOD_POINTS", "OPERATING_POINTS", "R_LEVELS", "SETS_VERSION", "SET_CASES", "SET_NAMES", "SIZES",
-           "available_sets", "build_sets", "cct_table", "family_key", "fault_locations", "find_scenario", "get_set",
-           "load_set_file", "ood_cct_table", "ood_locations", "open_loop_verdicts", "physical_key", "pick_scenario", "proportions",
-           "sample_scenarios", "section_set", "set_path", "severity_band", "split_of", "table_4_8",
-           "write_set_file"]
+__all__ = ["BANDS", "CctTable", "IN_RANGE_POINTS", "OOD_POINTS", "OPERATING_POINTS", "R_LEVELS", "SETS_VERSION",
+           "SET_CASES", "SET_NAMES", "SIZES", "available_sets", "build_sets", "cct_table", "family_key",
+           "fault_locations", "find_scenario", "get_set", "load_set_file", "ood_cct_table", "ood_locations",
+           "open_loop_verdicts", "physical_key", "pick_scenario", "proportions", "sample_scenarios", "section_set",
+           "set_path", "severity_band", "split_of", "table_4_8", "write_set_file"]

@@ -6,8 +6,9 @@ fault at its first-named bus ``a`` (:func:`~dgenv.scenario_sets.calibration.faul
 and train/val use all of them. ``test-ood`` faults the *other* end: bus ``b`` of a location
 whose ``b`` is no location's first-named bus: on the radial feeders their 15 leaf buses (bus
 13 also carries a DG's transformer in ieee37_2mt and ieee37_mt_sofc), on the ship only buses 4
-and 14, the far ends of the port and starboard lines. In the scenario data such a fault is ``fault(b, a, ...)``: the simulator faults
-the first-named bus and finds the line in either orientation, so ``trip`` opens the same line.
+and 14, the far ends of the port and starboard lines. In the scenario data such a fault is
+``fault(b, a, ...)``: the simulator faults the first-named bus and finds the line in either
+orientation, so ``trip`` opens the same line.
 :func:`ood_locations` lists them; no bus of them is a fault bus of any train or val scenario.
 
 **Operating points.** :data:`OOD_POINTS`: each outside the calibrated grid
@@ -208,6 +209,3 @@ def outside_grid(op, case: str) -> bool:
     grid = OPERATING_POINTS[case]
     return any(not min(p[i] for p in grid) - 1e-12 <= op[i] <= max(p[i] for p in grid) + 1e-12 for i in range(3))
 
-
-__all__ = ["IN_RANGE_POINTS", "NAME", "OOD_POINTS", "RULE", "SIZE", "compute_ood_cct_table", "draw_test_ood",
-           "ood_cct_table", "ood_locations", "ood_table_path", "outside_grid", "table_points", "target"]
