@@ -6,7 +6,9 @@ PettingZoo (one agent per DG, the library's own idiom)::
     env = ieee37_3mt_v0.parallel_env()          # ParallelEnv; ieee37_3mt_v0.env() is the AEC form
     obs, infos = env.reset(seed=0)
 
-Modules: ``ieee37_2mt_v0``, ``ieee37_3mt_v0``, ``ieee37_mt_sofc_v0``, ``aens_v0``.
+Modules: ``ieee37_2mt_v0``, ``ieee37_3mt_v0``, ``ieee37_mt_sofc_v0``, ``aens_v0``, and the v1
+tasks ``ieee37_2mt_v1``, ``ieee37_3mt_v1``, ``ieee37_mt_sofc_v1``, ``aens_v1`` (every DG agent
+also sets its power and voltage references; the reward is the episode cost).
 
 Gymnasium (a centralised single agent; registered when this package is imported)::
 
@@ -15,25 +17,29 @@ Gymnasium (a centralised single agent; registered when this package is imported)
     vec = gym.make_vec("dgenv/IEEE37-3MT-v0", num_envs=64, vectorization_mode="vector_entry_point")
 
 Ids: ``dgenv/IEEE37-2MT-v0``, ``dgenv/IEEE37-3MT-v0``, ``dgenv/IEEE37-MT-SOFC-v0``,
-``dgenv/AENS-v0`` (``gym.make("dgenv.envs:dgenv/AENS-v0")`` imports this package first).
+``dgenv/AENS-v0`` (``gym.make("dgenv.envs:dgenv/AENS-v0")`` imports this package first), and
+the same with ``-v1``.
 """
 
 from __future__ import annotations
 
-from .defaults import ENVS, default_scenarios, info_for
+from .defaults import ENVS, ENVS_V1, default_scenarios, info_for
 
 GYM_IDS = tuple(info.gym_id for info in ENVS.values())
+GYM_IDS_V1 = tuple(info.gym_id for info in ENVS_V1.values())
+_ENTRY = {0: ("dgenv.envs.centralised:CentralisedEnv", "dgenv.envs.vector:DGVectorEnv"),
+          1: ("dgenv.envs.v1:CentralisedEnvV1", "dgenv.envs.v1:DGVectorEnvV1")}
 
 
 def register_envs() -> None:
-    """Register the four Gymnasium ids (idempotent)."""
+    """Register the Gymnasium ids of the v0 and v1 tasks (idempotent)."""
     import gymnasium
 
-    for info in ENVS.values():
+    for info in list(ENVS.values()) + list(ENVS_V1.values()):
         if info.gym_id in gymnasium.registry:
             continue
-        gymnasium.register(id=info.gym_id, entry_point="dgenv.envs.centralised:CentralisedEnv",
-                           vector_entry_point="dgenv.envs.vector:DGVectorEnv", kwargs={"case": info.case},
+        entry, vector = _ENTRY[info.version]
+        gymnasium.register(id=info.gym_id, entry_point=entry, vector_entry_point=vector, kwargs={"case": info.case},
                            disable_env_checker=False)
 
 
@@ -47,4 +53,4 @@ def make_parallel(name: str, **kwargs):
 
 register_envs()
 
-__all__ = ["ENVS", "GYM_IDS", "default_scenarios", "info_for", "make_parallel", "register_envs"]
+__all__ = ["ENVS", "ENVS_V1", "GYM_IDS", "GYM_IDS_V1", "default_scenarios", "info_for", "make_parallel", "register_envs"]

@@ -80,12 +80,13 @@ class CentralisedEnv(gym.Env):
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
+    PARALLEL = DGParallelEnv
 
     def __init__(self, case: str, render_mode=None, **options):
-        self.par = DGParallelEnv(case, render_mode=render_mode, **options)
+        self.par = self.PARALLEL(case, render_mode=render_mode, **options)
         self.core = self.par.core
         self.render_mode = render_mode
-        self.observation_space, self.action_space = joint_spaces(self.core)
+        self.observation_space, self.action_space = self._joint_spaces()
         self.agents = list(self.par.possible_agents)
         self._index = {a: i for i, a in enumerate(self.agents)}
 
@@ -102,23 +103,30 @@ class CentralisedEnv(gym.Env):
     def step(self, action):
         if not self.par.agents:
             raise RuntimeError("step: the episode is over; call reset()")
-        row = split_joint(self.core, action)
-        acts = {}
-        for a in self.par.agents:
-            i = self._index[a]
-            if self.core.discrete:
-                acts[a] = int(row[i])
-            else:
-                p = int(self.core.P[i])
-                acts[a] = np.concatenate([row[i, :p], row[i, self.core.Pmax:]])
+        row = self._split(action)
+        acts = {a: self._agent_action(row, self._index[a]) for a in self.par.agents}
         _, rew, term, trunc, infos = self.par.step(acts)
-        reward = float(sum(rew.values()))
+        joint = self.par.last_result.joint
+        reward = float(sum(rew.values())) if joint is None else float(joint[0])
         ended = not self.par.agents
         truncated = ended and self.core.verdict[0] == VERDICT_STABLE
         terminated = ended and not truncated
         inv = np.array([infos[a]["invalid_action"] if a in infos else False for a in self.agents])
         out = np.array([infos[a]["outside_envelope_s"] if a in infos else 0.0 for a in self.agents])
         return self.par.state(), reward, terminated, truncated, self._info(inv, out)
+
+    def _joint_spaces(self):
+        return joint_spaces(self.core)
+
+    def _split(self, action):
+        return split_joint(self.core, action)
+
+    def _agent_action(self, row, i: int):
+        """Agent ``i``'s action (as its parallel env takes it) from a split joint action."""
+        if self.core.discrete:
+            return int(row[i])
+        p = int(self.core.P[i])
+        return np.concatenate([row[i, :p], row[i, self.core.Pmax:]])
 
     def _info(self, invalid, outside) -> dict:
         c = self.core
@@ -137,7 +145,7 @@ class CentralisedEnv(gym.Env):
         ``action_masks()`` convention of sb3-contrib's MaskablePPO). Discrete mode only."""
         if not self.core.discrete:
             raise ValueError("action_masks: only the discrete action mode has masks")
-        return self.core.mask[0].reshape(-1).astype(bool)
+        return self.core.flat_masks()[0].astype(bool)
 
     def render(self):
         return self.par.render()

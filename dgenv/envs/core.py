@@ -305,6 +305,7 @@ class StepResult:
     invalid: np.ndarray        # (N, A) bool: a masked or impossible action was ignored
     outside: np.ndarray        # (N, A) s outside the ride-through envelope in the interval
     stepped: np.ndarray        # (N,) bool
+    joint: np.ndarray = None   # (N,) the centralised reward where it is not the agents' sum (v1)
 
 
 class EpisodeCore:
@@ -573,6 +574,11 @@ class EpisodeCore:
                 for a in np.flatnonzero(self.alive[b] & ~self.connected[b]):
                     self.mask[b, a, K + 2] = self._sync_ok(self.entry[b], int(b), int(a))
 
+    def flat_masks(self) -> np.ndarray:
+        """The action masks of every slot, ``(N, A, n_actions)`` int8 (the centralised views
+        concatenate them over the agents)."""
+        return self.mask
+
     def apply_discrete(self, idx, act):
         """Decode discrete actions ``act`` (``(N, A)`` ints; rows of ``idx`` are read).
 
@@ -642,6 +648,7 @@ class EpisodeCore:
                     self._write_settings(e, bs, kb)
             else:
                 self._write_params(e, bs, self.params[bs])
+            self._write_levers(e, bs)
             if switching:
                 if self.iso_action >= 0:
                     cut = bs[self.isolating[bs].any(axis=1)]
@@ -681,6 +688,7 @@ class EpisodeCore:
                                 self.under, self.over, self.collapse_t, self.freq_t, self.angle, self.sep_deg,
                                 self.steps, self.alive, *_ENVELOPE, self._par, reward, term, trunc, outside, verdict,
                                 done)
+                self._after_advance(e, bs, tr)
                 if self.record_all:
                     vb = tr.vphasor[bs, -1]
                     ok = np.all(np.isfinite(vb), axis=1)
@@ -701,7 +709,18 @@ class EpisodeCore:
             self._update_masks(idx)
         stepped = np.zeros(n, dtype=bool)
         stepped[idx] = True
-        return StepResult(reward, term, trunc, invalid, outside, stepped)
+        return self._finish_step(idx, StepResult(reward, term, trunc, invalid, outside, stepped))
+
+    def _write_levers(self, e, bs) -> None:
+        """Write references other than the stabiliser settings into ``e`` before it advances
+        (none here; the v1 core's fuel and voltage references)."""
+
+    def _after_advance(self, e, bs, tr) -> None:
+        """Read the interval's records ``tr`` of slots ``bs`` of ``e`` (nothing here; v1: its cost)."""
+
+    def _finish_step(self, idx, res: StepResult) -> StepResult:
+        """The step's result (unchanged here; the v1 core puts its cost reward in)."""
+        return res
 
     def _groups(self, idx):
         """``[(entry, slots), ...]``: the Simulators the slots ``idx`` run in, with their slots."""

@@ -17,12 +17,13 @@ from ..scenarios import Scenario, fault
 
 @dataclass(frozen=True)
 class EnvInfo:
-    """One environment: PettingZoo module name, Gymnasium id, case and title."""
+    """One environment: PettingZoo module name, Gymnasium id, case, title and task version."""
 
     name: str
     gym_id: str
     case: str
     title: str
+    version: int = 0
 
 
 ENVS = {
@@ -35,8 +36,11 @@ ENVS = {
     "aens": EnvInfo("aens_v0", "dgenv/AENS-v0", "aens",
                     "All-electric naval ship, two gas-turbine generators (chapter 5)"),
 }
-BY_NAME = {info.name: info for info in ENVS.values()}
-BY_GYM_ID = {info.gym_id: info for info in ENVS.values()}
+# the v1 tasks: the same cases, every DG agent also setting its power and voltage references
+ENVS_V1 = {case: EnvInfo(info.name.replace("_v0", "_v1"), info.gym_id.replace("-v0", "-v1"), case, info.title, 1)
+           for case, info in ENVS.items()}
+BY_NAME = {info.name: info for table in (ENVS, ENVS_V1) for info in table.values()}
+BY_GYM_ID = {info.gym_id: info for table in (ENVS, ENVS_V1) for info in table.values()}
 
 # the bus-tie the ``isolate`` action opens, per case (docs/cases.md: the ship's two sides are
 # joined by a normally closed tie between the main switchboards, buses 1 and 11)
@@ -53,7 +57,7 @@ _FAULTS = {
 
 
 def info_for(name: str) -> EnvInfo:
-    """The :class:`EnvInfo` of a case name, a PettingZoo module name or a Gymnasium id."""
+    """The :class:`EnvInfo` of a case name (its v0 task), a PettingZoo module name or a Gymnasium id."""
     for table in (ENVS, BY_NAME, BY_GYM_ID):
         if name in table:
             return table[name]

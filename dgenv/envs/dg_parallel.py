@@ -133,9 +133,8 @@ class DGParallelEnv(ParallelEnv):
         case = case or self.CASE
         if case is None:
             raise ValueError("case: required (or use a per-case module such as dgenv.envs.ieee37_3mt_v0)")
-        self.cfg = make_config(case, render_mode, **options)
+        self.cfg, self.core = self._make_core(case, render_mode, options)
         self.render_mode = render_mode
-        self.core = EpisodeCore(self.cfg, 1)
         self.possible_agents = list(self.core.agents)
         self.agents = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -143,16 +142,40 @@ class DGParallelEnv(ParallelEnv):
         spec = self.core.spec
         self._obs_spaces = {a: spaces.Box(-OBS_CLIP, OBS_CLIP, (spec.size[a],), np.float32)
                             for a in self.possible_agents}
-        if self.core.discrete:
-            self._act_spaces = {a: spaces.Discrete(self.core.n_actions) for a in self.possible_agents}
-        else:
-            self._act_spaces = {a: spaces.Box(-1.0, 1.0, (int(self.core.P[i]) + 1,), np.float32)
-                                for i, a in enumerate(self.possible_agents)}
+        self._act_spaces = self._action_spaces()
         self._size = [spec.size[a] for a in self.possible_agents]
         self.state_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (spec.state_size,), np.float32)
         self._history = deque(maxlen=max(2, int(round(RENDER_HISTORY_S / self.cfg.control_interval)) + 1))
-        self._act = np.zeros((1, self.core.A), dtype=np.int64) if self.core.discrete \
-            else np.zeros((1, self.core.A, self.core.Pmax + 1))
+        self._act = self._action_buffer()
+        self.last_result = None
+
+    def _make_core(self, case, render_mode, options):
+        """``(config, core)`` of this environment from its keyword options."""
+        cfg = make_config(case, render_mode, **options)
+        return cfg, EpisodeCore(cfg, 1)
+
+    def _action_spaces(self) -> dict:
+        """``{agent: action space}``: Discrete(K + 2 [+ 1] [+ 1]) or Box(-1, 1, (P + 1,))."""
+        if self.core.discrete:
+            return {a: spaces.Discrete(self.core.n_actions) for a in self.possible_agents}
+        return {a: spaces.Box(-1.0, 1.0, (int(self.core.P[i]) + 1,), np.float32)
+                for i, a in enumerate(self.possible_agents)}
+
+    def _action_buffer(self) -> np.ndarray:
+        """The core's action array of this one-slot environment (written by :meth:`_put_action`)."""
+        c = self.core
+        return np.zeros((1, c.A), dtype=np.int64) if c.discrete else np.zeros((1, c.A, c.Pmax + 1))
+
+    def _put_action(self, act, i: int, agent, action) -> None:
+        """Check ``agent``'s ``action`` and write it into row ``act[0, i]`` of the core's array."""
+        core = self.core
+        if core.discrete:
+            act[0, i] = discrete_action(agent, action, core.n_actions)
+        else:
+            p = int(core.P[i])
+            x = continuous_action(agent, action, p + 1)
+            act[0, i, :p] = x[:p]
+            act[0, i, core.Pmax] = x[p]
 
     # ---------------- spaces ----------------
     def observation_space(self, agent):
@@ -218,16 +241,9 @@ class DGParallelEnv(ParallelEnv):
         act = self._act
         act[:] = 0
         for a in self.agents:
-            i = self._index[a]
-            if core.discrete:
-                act[0, i] = discrete_action(a, actions[a], core.n_actions)
-            else:
-                p = int(core.P[i])
-                x = continuous_action(a, actions[a], p + 1)
-                act[0, i, :p] = x[:p]
-                act[0, i, core.Pmax] = x[p]
+            self._put_action(act, self._index[a], a, actions[a])
         live = list(self.agents)
-        res = core.step([0], act)
+        res = self.last_result = core.step([0], act)
         self._remember()
         local = core.local_obs()
         every = core.infos(0, res.invalid[0], res.outside[0])

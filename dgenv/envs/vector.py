@@ -45,11 +45,10 @@ class DGVectorEnv(VectorEnv):
             raise ValueError(f"num_envs: must be a positive integer, got {num_envs!r}")
         if render_mode is not None:
             raise ValueError("render_mode: the vector environment does not render; render a CentralisedEnv")
-        self.cfg = make_config(case, None, **options)
         self.num_envs = int(num_envs)
-        self.core = EpisodeCore(self.cfg, self.num_envs)
+        self.cfg, self.core = self._make_core(case, options)
         self.render_mode = None
-        self.single_observation_space, self.single_action_space = joint_spaces(self.core)
+        self.single_observation_space, self.single_action_space = self._joint_spaces()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.agents = list(self.core.agents)
@@ -65,6 +64,14 @@ class DGVectorEnv(VectorEnv):
             p = int(c.P[a])
             self._cols.append((k, p))
             k += p + 1
+
+    def _make_core(self, case, options):
+        """``(config, core)`` of ``num_envs`` slots from the keyword options."""
+        cfg = make_config(case, None, **options)
+        return cfg, EpisodeCore(cfg, self.num_envs)
+
+    def _joint_spaces(self):
+        return joint_spaces(self.core)
 
     def _draw(self, k: int) -> list:
         scn = self.cfg.scenarios
@@ -133,7 +140,7 @@ class DGVectorEnv(VectorEnv):
         terminated = np.zeros(N, dtype=bool)
         truncated = np.zeros(N, dtype=bool)
         if res is not None:
-            reward[run] = res.rewards[run].sum(axis=1)
+            reward[run] = res.rewards[run].sum(axis=1) if res.joint is None else res.joint[run]
             ended = c.done[run]
             trunc = ended & (c.verdict[run] == VERDICT_STABLE)
             truncated[run] = trunc
@@ -152,7 +159,7 @@ class DGVectorEnv(VectorEnv):
                 "ges": c.les.all(axis=1), "verdict": c.verdict.copy(), "max_sep_deg": c.sep_deg.copy(), "t": t,
                 "scenario": c.scenario.copy()}
         if c.discrete:
-            info["action_mask"] = c.mask.reshape(N, -1).copy()
+            info["action_mask"] = c.flat_masks().reshape(N, -1).copy()
         ones = np.ones(N, dtype=bool)
         info.update({f"_{k}": ones for k in list(info)})
         return info

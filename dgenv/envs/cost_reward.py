@@ -1,0 +1,193 @@
+"""The v1 reward: the episode cost of :mod:`dgenv.envs.cost`, charged control interval by interval.
+
+The episode cost (kWh-equivalent, :func:`dgenv.envs.cost.episode_cost`) is split into terms of
+each agent's own DG and terms of the team, and each interval's increment is charged as
+
+``r_i = -(own_i + team) / reward_scale``
+
+- **own_i**: ``w_gen * P0_i * (H - t)`` when DG ``i`` disconnects at ``t`` (its generation lost
+  to the horizon ``H``), ``- w_gen * P0_i * (H - t)`` back when it reconnects at ``t`` (so the
+  sum is ``w_gen * P0_i * T_off,i``); the increment of its J term ``min(w_j * J_LCA,i, w_gen *
+  P0_i * H)`` (:func:`dgenv.envs.cost.j_cost_kwh`: J counted while connected, capped at the DG's
+  whole-horizon generation); ``w_gen * P0_i * H`` once more when a disconnection was ordered
+  inside the ride-through region (:func:`dgenv.envs.cost.trip_permitted` false, IEEE 1547-2018
+  Category III, judged on the last voltage and frequency samples before the order and the
+  timers of :func:`dgenv.envs.cost.update_held`, which restart while the DG is disconnected).
+- **team**, charged to every agent: ``w_ens * P_dead * T`` (the load of islands without a source,
+  :func:`dgenv.envs.cost.dead_load_mw`, in the switching state at the interval's end), and
+  when the episode ends at ``t_e < H``: after a failure ``w_gen * sum P0_i (H - t_e)`` over the
+  DGs still connected plus ``w_ens`` times the load of the islands without the infinite bus
+  (:func:`dgenv.envs.cost.blackout_load_mw`) to the horizon; after another early end the load
+  not served to the horizon. Both follow the scenario's switching still pending (a fault still
+  to be cleared by opening its line changes the islands).
+
+So ``sum_i own_i + team`` summed over the episode is the episode cost (the centralised views'
+reward is minus its increment / ``reward_scale``), while each agent's return is minus its own
+terms and the whole team's. ``P0_i`` is DG ``i``'s real power at the episode's start (MW, at
+least 0); the weights are the benchmark's (``dgenv.score.case_weights``: :func:`cost_weights`
+at the case's nominal dispatch, fixed per case).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cost import F_RIDE_THROUGH_HZ, KWH_PER_MWS, RIDE_THROUGH_V, V_CEASE, blackout_load_mw, dead_load_mw, \
+    j_cost_kwh, update_held
+
+#: default kWh-equivalent per reward unit (a typical episode return of 1-10 in magnitude)
+REWARD_SCALE = {"ieee37_2mt": 0.05, "ieee37_3mt": 0.05, "ieee37_mt_sofc": 0.05, "aens": 0.2}
+TERMS = ("e_gen_kwh", "e_ns_kwh", "j_lca", "j_cost_kwh", "rt_trip_kwh")
+
+
+def default_reward_scale(case: str) -> float:
+    """The default ``reward_scale`` of ``case`` (kWh per reward unit)."""
+    return REWARD_SCALE.get(case.split("@")[0], 0.05)
+
+
+def remaining_load_mws(entry, b: int, left: float, load_mw) -> float:
+    """MW s of the load ``load_mw(system, condition)`` of scenario ``b`` of ``entry`` from now to
+    ``left`` s ahead, following the scenario's pending line, load and machine switching."""
+    sim, sys_ = entry.sim, entry.system
+    t, t_end = sim.t, sim.t + left
+    cond, total = sim._cond[b], 0.0
+    for t_a, act in sim._pending[b]:
+        if act[0] not in ("line", "load", "gen"):
+            continue
+        if t_a >= t_end:
+            break
+        if t_a > t:
+            total += load_mw(sys_, cond) * (t_a - t)
+            t = t_a
+        cond = sys_.apply(cond, act)
+    return total + load_mw(sys_, cond) * max(t_end - t, 0.0)
+
+
+def trip_permitted_many(v_pu, held, f_hz, f_nominal_hz) -> np.ndarray:
+    """:func:`dgenv.envs.cost.trip_permitted` over arrays: ``v_pu``, ``f_hz`` ``(..., A)``,
+    ``held`` ``(..., A, len(RIDE_THROUGH_V))``, ``f_nominal_hz`` ``(A,)``; bool ``(..., A)``."""
+    v = np.asarray(v_pu, dtype=float)
+    scale = np.asarray(f_nominal_hz, dtype=float) / 60.0
+    f = np.asarray(f_hz, dtype=float)
+    t_min = np.array([r[2] for r in RIDE_THROUGH_V])
+    out = ~np.isfinite(v) | (v > V_CEASE)
+    out |= ~((F_RIDE_THROUGH_HZ[0] * scale <= f) & (f <= F_RIDE_THROUGH_HZ[1] * scale))
+    out |= (np.asarray(held) >= t_min - 1e-9).any(axis=-1)
+    return out
+
+
+class CostLedger:
+    """The episode-cost terms of ``n`` slots of ``A`` agents, and each interval's charges.
+
+    ``terms[name]``: ``(n,)`` running totals of :data:`TERMS` (the inputs of ``episode_cost``);
+    ``own``: ``(n, A)`` running own-term cost per agent; ``team``: ``(n,)`` running team cost;
+    ``step_own`` / ``step_team``: the last interval's (kWh-equivalent).
+    """
+
+    def __init__(self, case: str, n: int, A: int, horizon: float, interval: float, fn_hz):
+        from ..score import case_weights
+
+        self.n, self.A = int(n), int(A)
+        self.horizon, self.T = float(horizon), float(interval)
+        self.fn = np.asarray(fn_hz, dtype=float)
+        self.weights = case_weights(case, horizon)
+        self.p0 = np.zeros((n, A))                        # MW
+        self.held = np.zeros((n, A, len(RIDE_THROUGH_V)))
+        self.jcost = np.zeros((n, A))
+        self.terms = {k: np.zeros(n) for k in TERMS}
+        self.own = np.zeros((n, A))
+        self.team = np.zeros(n)
+        self.step_own = np.zeros((n, A))
+        self.step_team = np.zeros(n)
+        self._dead = {}
+        self._memo = {}
+
+    def reset(self, idx, p0_mw) -> None:
+        """Episode starts in slots ``idx`` with DG powers ``p0_mw`` (``(len(idx), A)``, MW)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        self.p0[idx] = np.maximum(p0_mw, 0.0)
+        self.held[idx] = 0.0
+        self.jcost[idx] = 0.0
+        for v in self.terms.values():
+            v[idx] = 0.0
+        self.own[idx] = 0.0
+        self.team[idx] = 0.0
+
+    def switching(self, idx, disc, reco, t, v_pu, f_hz) -> None:
+        """Charges of the breaker actions ordered at ``t`` (``(n,)`` s, the interval's start):
+        ``disc``, ``reco`` ``(n, A)`` bool; ``v_pu``, ``f_hz`` ``(n, A)`` the DGs' last terminal
+        voltage and frequency samples. Starts this interval's charges."""
+        self.step_own[idx] = 0.0
+        self.step_team[idx] = 0.0
+        if not (disc[idx].any() or reco[idx].any()):
+            return
+        w = self.weights
+        sign = disc[idx].astype(float) - reco[idx]
+        kwh = sign * self.p0[idx] * np.maximum(self.horizon - t[idx], 0.0)[:, None] * KWH_PER_MWS
+        self.step_own[idx] += w.w_gen * kwh
+        self.terms["e_gen_kwh"][idx] += kwh.sum(axis=1)
+        bad = disc[idx] & ~trip_permitted_many(v_pu[idx], self.held[idx], f_hz[idx], self.fn)
+        if bad.any():
+            rt = np.where(bad, self.p0[idx] * w.rt_trip_s * KWH_PER_MWS, 0.0)
+            self.step_own[idx] += w.w_gen * rt
+            self.terms["rt_trip_kwh"][idx] += rt.sum(axis=1)
+
+    def dead_mw(self, entry, bs) -> np.ndarray:
+        """Load (MW) of islands without a source in the present network state of slots ``bs``
+        of ``entry`` (memoised per network state)."""
+        sim = entry.sim
+        out = np.empty(len(bs))
+        for i, b in enumerate(np.asarray(bs).tolist()):
+            key = (id(entry), int(sim._cur[b]))
+            mw = self._dead.get(key)
+            if mw is None:
+                mw = self._dead[key] = dead_load_mw(entry.system, sim._cond[b])
+            out[i] = mw
+        return out
+
+    def charge_interval(self, idx, dead_mw, j_lca, samples, period: float, connected) -> None:
+        """This interval's J and dead-load charges for slots ``idx``: ``dead_mw`` ``(len,)``,
+        ``j_lca`` ``(len, A)`` the DGs' J so far, ``samples`` ``(len, A, R)`` the interval's
+        terminal-voltage samples (pu) ``period`` s apart, ``connected`` ``(len, A)`` after the
+        interval's switching."""
+        w = self.weights
+        ens = dead_mw * self.T * KWH_PER_MWS
+        self.terms["e_ns_kwh"][idx] += ens
+        jc = j_cost_kwh(j_lca, self.p0[idx], w)
+        self.step_own[idx] += jc - self.jcost[idx]
+        self.jcost[idx] = jc
+        self.terms["j_lca"][idx] = j_lca.sum(axis=1)
+        self.terms["j_cost_kwh"][idx] = jc.sum(axis=1)
+        self.step_team[idx] += w.w_ens * ens
+        held = self.held[idx]
+        for r in range(samples.shape[2]):
+            update_held(held, samples[:, :, r], period)
+        held[~connected] = 0.0
+        self.held[idx] = held
+
+    def charge_end(self, entry, b: int, left: float, failed: bool, connected) -> None:
+        """The rest of the horizon (``left`` s) of an episode that ended early in slot ``b``."""
+        w = self.weights
+        if left <= 0:
+            return
+        if failed:
+            gen = float((self.p0[b] * connected).sum()) * left * KWH_PER_MWS
+            self.terms["e_gen_kwh"][b] += gen
+            self.step_team[b] += w.w_gen * gen
+        fn = blackout_load_mw if failed else dead_load_mw
+        ens = remaining_load_mws(entry, b, left, lambda system, cond: self._load(fn, system, cond)) * KWH_PER_MWS
+        self.terms["e_ns_kwh"][b] += ens
+        self.step_team[b] += w.w_ens * ens
+
+    def _load(self, fn, system, cond) -> float:
+        """``fn(system, cond)`` (MW), memoised per function, system and network state."""
+        key = (fn, id(system), cond)
+        mw = self._memo.get(key)
+        if mw is None:
+            mw = self._memo[key] = fn(system, cond)
+        return mw
+
+    def close_interval(self, idx) -> None:
+        """Add the interval's charges of slots ``idx`` to the running totals."""
+        self.own[idx] += self.step_own[idx]
+        self.team[idx] += self.step_team[idx]
