@@ -88,9 +88,10 @@ import numpy as np
 
 from .envs.observation import V_SCALE
 
-BUILTIN_POLICIES = ("no-pss", "fixed-pss", "ieee1547-trip", "all-trip", "mas", "random")
+BUILTIN_POLICIES = ("no-pss", "fixed-pss", "ieee1547-trip", "all-trip", "time-only", "mas", "random")
+TIME_ONLY_PREFIX = "time-only:"
 LEARNED_PREFIX = "ppo:"
-DEFAULT_POLICIES = "no-pss,fixed-pss,ieee1547-trip,all-trip,mas,random"
+DEFAULT_POLICIES = "no-pss,fixed-pss,ieee1547-trip,all-trip,time-only,mas,random"
 ANCHOR = "fixed-pss"                  # the score's 0 (run even when not asked for)
 SUMMARY_SCHEMA = 1
 EPISODE_FIELDS = ("policy", "scenario", "index", "verdict", "stable", "secure", "j_lca", "online", "n_dgs", "les",
@@ -114,6 +115,9 @@ def parse_policies(spec) -> list:
         if p.startswith(LEARNED_PREFIX):
             if not p[len(LEARNED_PREFIX):]:
                 raise ValueError(f"policies: {p!r} needs a model path, e.g. ppo:train/shipped/model.zip")
+        elif p.startswith(TIME_ONLY_PREFIX):
+            if not p[len(TIME_ONLY_PREFIX):]:
+                raise ValueError(f"policies: {p!r} needs a schedule file, e.g. time-only:schedule.json")
         elif p not in BUILTIN_POLICIES:
             raise ValueError(f"policies: unknown policy {p!r}; known: {', '.join(BUILTIN_POLICIES)}, ppo:PATH")
     if len(set(names)) != len(names):
@@ -361,6 +365,11 @@ def make_policy(name: str, case: str, seed: int = 0):
         return IEEE1547Trip()
     if name == "all-trip":
         return AllTrip()
+    if name == "time-only" or name.startswith(TIME_ONLY_PREFIX):
+        from .time_only import TimeOnly, load_schedule, shipped_path
+
+        path = shipped_path(case) if name == "time-only" else name[len(TIME_ONLY_PREFIX):]
+        return TimeOnly(load_schedule(path, case))
     if name == "random":
         return RandomLegal(seed)
     if name == "mas":
@@ -660,7 +669,7 @@ def score_summary(rows: list, against_rows: list, seed: int = 0) -> dict:
 
 def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "test", out_dir=None, n: int = None,
                   seed: int = 0, progress: bool = True, torch_threads: int = 1, failure_shared: bool = False,
-                  against: str = ANCHOR, headroom=None) -> dict:
+                  against: str = ANCHOR, headroom="shipped") -> dict:
     """Run every policy of ``policies`` on the scenarios of frozen set ``scenarios`` of the case of
     ``env_name`` (a case, module name or Gymnasium id; ``n``: the first ``n`` scenarios only);
     write ``out_dir``'s CSV files, report, plot and ``summary.json`` (when ``out_dir`` is given).
@@ -671,7 +680,9 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
     agent_death=False``; only the reward changes). ``against``: the reference policy of the paired
     comparison (one of ``policies`` or the anchor ``fixed-pss``, which always runs). ``headroom``:
     a ``dgenv headroom`` file (``headroom.json``) for the same set: its oracle rows give the
-    score's 100 and an ``oracle`` row (without it the normalised score is None).
+    score's 100 and an ``oracle`` row; ``"shipped"`` (the default): the shipped file of the task
+    and set (``dgenv/data/headroom/<env>__<set>.json``) when there is one; None: no oracle (the
+    normalised score is then None).
 
     Returns ``{"summary": [per-policy rows], "scores": {policy: score fields}, "episodes":
     [per-episode rows], "scenarios": [ids], "files": {name: path}}``. ``ValueError`` names a bad
@@ -692,6 +703,11 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
     scns = list(get_set(scenarios, case))
     if n is not None:
         scns = scns[:int(n)]
+    if isinstance(headroom, str) and headroom == "shipped":
+        from .headroom import shipped_path
+
+        path = shipped_path(env_name, scenarios) if isinstance(scenarios, str) else None
+        headroom = path if path is not None and path.is_file() else None
     oracle = load_headroom(headroom, [s.id for s in scns]) if headroom is not None else None
     runs = names if ANCHOR in names else names + [ANCHOR]
     made = [(name, make_policy(name, case, seed)) for name in runs]
@@ -771,7 +787,8 @@ def _summary_json(env_name, case, set_name, n, seed, against, headroom, scores) 
 def cmd_benchmark(args) -> int:
     """The ``dgenv benchmark`` command (see :func:`add_cli`)."""
     res = run_benchmark(args.env, args.policies, args.scenarios, args.out, args.n, args.seed, not args.quiet,
-                        failure_shared=args.failure_shared, against=args.against, headroom=args.headroom)
+                        failure_shared=args.failure_shared, against=args.against,
+                        headroom=None if args.headroom == "none" else args.headroom)
     print(markdown_table(res["summary"]), end="")
     print(score_table(res["scores"], args.against), end="")
     print(f"wrote {res['files']['report.md']}")
@@ -795,7 +812,8 @@ def add_cli(sub) -> None:
                         "a failure charges every DG of the episode; only the reward/return change")
     p.add_argument("--against", default=ANCHOR,
                    help=f"reference policy of the paired comparison (default: {ANCHOR}, which always runs)")
-    p.add_argument("--headroom", default=None,
+    p.add_argument("--headroom", default="shipped",
                    help="a dgenv headroom file (DIR/headroom.json) of the same set: the score's oracle anchor "
-                        "and an 'oracle' row (without it the normalised score is not computed)")
+                        "and an 'oracle' row; default: the shipped file of the task and set, if any; 'none': no "
+                        "oracle (the normalised score is not computed)")
     p.set_defaults(func=cmd_benchmark)

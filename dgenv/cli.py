@@ -253,6 +253,10 @@ def main(argv=None) -> int:
 
     add_headroom_cli(sub)
 
+    from .time_only import add_cli as add_time_only_cli
+
+    add_time_only_cli(sub)
+
     p = sub.add_parser("reproduce", help="reproduce a study of the dissertation (report, CSV, figures)")
     p.add_argument("name", help="study name, e.g. section-4.2")
     p.add_argument("--out", required=True, help="output directory")

@@ -28,7 +28,9 @@ oracle's share minus fixed PSS's) and ``headroom_cost`` (1 - the oracle's mean c
 with intervals from a bootstrap over scenario families; which lever carries the headroom (the
 share of the cost gained in scenarios whose best schedule trips a DG, and in those where settings
 alone do it); and every episode row with the oracle's schedule. ``headroom.md`` and
-``headroom.png`` show the same numbers. ``dgenv benchmark --headroom DIR/headroom.json`` uses it.
+``headroom.png`` show the same numbers. ``dgenv benchmark --headroom DIR/headroom.json`` uses it;
+the shipped results of the standard tasks and sets are ``dgenv/data/headroom/<env>__<set>.json``
+(the same file, written by the command's defaults), which the benchmark uses when no file is given.
 """
 
 from __future__ import annotations
@@ -43,6 +45,13 @@ SEGMENTS = (0.0, 0.04, 0.1, 0.2, 0.4, 0.7, 1.0)       # s after the onset; the s
 TRIP_WINDOW = 1.0                                      # s after the onset in which a trip may be placed
 INERTIA, C_COGNITIVE, C_SOCIAL = 0.7, 1.5, 1.5
 POLICIES = ("fixed-pss", "no-pss", "oracle")
+
+
+def shipped_path(env_name: str, set_name: str) -> Path:
+    """The shipped headroom file of a task and set: ``dgenv/data/headroom/<env>__<set>.json``."""
+    from .envs import info_for
+
+    return Path(__file__).parent / "data" / "headroom" / f"{info_for(env_name).name}__{set_name}.json"
 
 
 # ---------------------------------------------------------------- schedules
@@ -331,7 +340,7 @@ def write_outputs(res: dict, out: Path) -> dict:
     if out.exists() and not out.is_dir():
         raise ValueError(f"out: {out} exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "headroom.json", json.dumps(res, indent=1, default=_json_default) + "\n")
+    write_text_atomic(out / "headroom.json", json.dumps(res, separators=(",", ":"), default=_json_default) + "\n")
     md = (f"# Headroom: {res['env']} on the `{res['scenarios']}` set\n\n{res['n']} scenarios; oracle: "
           f"seeded schedules + a {res['search']['particles']} x {res['search']['generations']} particle swarm per "
           f"scenario over per-DG settings in {len(SEGMENTS) - 1} segments of the first second after the onset and "

@@ -14,7 +14,7 @@ POLICIES = "no-pss,fixed-pss,ieee1547-trip,random,mas"
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    return run_benchmark(ENV, POLICIES, "test", out, n=N, seed=3, progress=False), out
+    return run_benchmark(ENV, POLICIES, "test", out, n=N, seed=3, progress=False, headroom=None), out
 
 
 def _by(res, policy):

@@ -88,3 +88,39 @@ def test_bad_arguments():
         run_headroom(ENV, "test", None, n=1, particles=-1, progress=False)
     with pytest.raises(ValueError, match="n:"):
         run_headroom(ENV, "test", None, n=0, progress=False)
+
+
+def test_time_only_policy_replays_the_searched_schedule():
+    """The benchmark's time-only policy and the search's evaluator give the same episode for one
+    schedule (settings switched by segment, one DG tripped 40 ms after the onset)."""
+    from dgenv.headroom import Evaluator, Schedules
+    from dgenv.time_only import TimeOnly
+
+    scn = list(get_set("train", "ieee37_3mt"))[0]
+    S = len(SEGMENTS) - 1
+    setting = np.array([[[1, 4, 4, 2, 2, 0], [1] * S, [3] * S]])
+    trip = np.array([[np.inf, 0.04, np.inf]])
+    ev = Evaluator("ieee37_3mt", batch=2)
+    row = ev.run(scn, Schedules(setting, trip))[0]
+    sched = {"agents": ["MT1", "MT2", "MT3"], **Schedules(setting, trip).row(0)}
+    env = make_parallel("ieee37_3mt", scenarios=[scn], agent_death=False)
+    got = run_policy_episode(env, TimeOnly(sched), scn)
+    assert got["trips"] == row["trips"] == 1
+    assert got["verdict"] == row["verdict"]
+    assert got["cost"] == pytest.approx(row["cost"], rel=1e-9, abs=1e-12)
+
+
+def test_time_only_schedule_file_checks(tmp_path):
+    from dgenv.time_only import load_schedule
+
+    bad = tmp_path / "s.json"
+    bad.write_text(json.dumps({"format": "dgenv-time-only", "case": "aens", "agents": ["G_P", "G_S"],
+                               "settings": [[1] * 6, [1] * 6], "trip_s": [None, None]}))
+    with pytest.raises(ValueError, match="case"):
+        load_schedule(bad, "ieee37_3mt")
+    with pytest.raises(ValueError, match="no schedule file"):
+        load_schedule(tmp_path / "missing.json", "aens")
+    bad.write_text(json.dumps({"format": "dgenv-time-only", "case": "aens", "agents": ["G_P", "G_S"],
+                               "settings": [[1] * 6], "trip_s": [None, None]}))
+    with pytest.raises(ValueError, match="one entry per agent"):
+        load_schedule(bad, "aens")

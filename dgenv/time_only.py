@@ -1,0 +1,185 @@
+"""The ``time-only`` reference policy: one open-loop schedule by time since the disturbance.
+
+It acts on the clock alone: the same per-DG settings schedule and trip times (the encoding of
+:mod:`dgenv.headroom`: a setting for each segment of the first second after the onset, a trip
+time or none) in every episode, whatever the grid does. The schedule is tuned on the ``train``
+set (never on ``val`` or ``test``): the lowest mean episode cost over ``n`` train scenarios
+(every ``len(train) // n``-th), found by the headroom search's seeded population and particle
+swarm with the mean cost as the objective. A policy that observes the grid should beat it; if it
+does not, observing the grid does not matter on that task.
+
+``dgenv tune-time-only ENV --out FILE`` writes a schedule (``format: dgenv-time-only``, schema 1,
+with the train scenarios and the search settings used); the shipped ones are
+``dgenv/data/time_only_<case>.json``, built by the command's defaults. ``dgenv benchmark
+--policies time-only`` uses the shipped schedule of the case, ``time-only:FILE`` another one.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .headroom import INERTIA, C_COGNITIVE, C_SOCIAL, SEGMENTS, Evaluator, Schedules, decode, encode, seed_schedules
+
+FORMAT, SCHEMA = "dgenv-time-only", 1
+SEED_CLEAR_S = 0.1                # the seeds' "trip at the clearing" time after the onset, s
+
+
+def shipped_path(case: str) -> Path:
+    return Path(__file__).parent / "data" / f"time_only_{case}.json"
+
+
+def _mean_costs(ev, scenarios, sched: Schedules) -> np.ndarray:
+    total = np.zeros(len(sched))
+    for s in scenarios:
+        for lo in range(0, len(sched), ev.batch):
+            part = Schedules(sched.setting[lo:lo + ev.batch], sched.trip[lo:lo + ev.batch])
+            total[lo:lo + len(part)] += [r["cost"] for r in ev.run(s, part)]
+    return total / len(scenarios)
+
+
+def tune(env_name: str, n: int = 48, particles: int = 16, generations: int = 8, seed: int = 0,
+         progress: bool = True) -> dict:
+    """The schedule with the lowest mean cost over ``n`` train scenarios (module docstring)."""
+    from .envs import info_for
+    from .scenarios import get_set
+
+    for name, value, low in (("n", n, 1), ("particles", particles, 0), ("generations", generations, 0)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
+    case = info_for(env_name).case
+    train = list(get_set("train", case))
+    scns = train[::max(1, len(train) // n)][:n]
+    ev = Evaluator(case, batch=max(particles, 8))
+    K, A = ev.K, ev.A
+    seeds = seed_schedules(K, A, ev.cfg.initial_setting, SEED_CLEAR_S)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=generations + 1, desc=f"time-only {case}", unit="generation")
+    cost = _mean_costs(ev, scns, seeds)
+    i = int(np.argmin(cost))
+    best_x, best_c = encode(seeds, K)[i], float(cost[i])
+    if bar is not None:
+        bar.update(1)
+    rng = np.random.default_rng(seed)
+    S = len(SEGMENTS) - 1
+    lo = np.tile(np.r_[np.zeros(S), -1.0], A)
+    hi = np.tile(np.r_[np.full(S, K - 1e-6), 1.0], A)
+    if particles > 0 and generations > 0:
+        x = lo + rng.random((particles, lo.size)) * (hi - lo)
+        x[0] = best_x
+        v = np.zeros_like(x)
+        pbest, pcost = x.copy(), np.full(particles, np.inf)
+        for _ in range(generations):
+            c = _mean_costs(ev, scns, decode(x, K, A, ev.cfg.control_interval))
+            better = c < pcost
+            pbest[better], pcost[better] = x[better], c[better]
+            j = int(np.argmin(c))
+            if c[j] < best_c:
+                best_x, best_c = x[j].copy(), float(c[j])
+            r1, r2 = rng.random(x.shape), rng.random(x.shape)
+            v = INERTIA * v + C_COGNITIVE * r1 * (pbest - x) + C_SOCIAL * r2 * (best_x - x)
+            x = np.clip(x + v, lo, hi)
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    sched = decode(best_x[None, :], K, A, ev.cfg.control_interval)
+    return {"format": FORMAT, "schema_version": SCHEMA, "env": env_name, "case": case, "agents": list(ev.core.agents),
+            "tuned_on": "train", "scenarios": [s.id for s in scns], "mean_cost_train": best_c,
+            "search": {"particles": particles, "generations": generations, "seed": seed,
+                       "segments_s": list(SEGMENTS)}, **sched.row(0)}
+
+
+def load_schedule(path, case: str) -> dict:
+    """A schedule file for ``case``; ``ValueError`` names a missing file, bad format or other case."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"time-only: no schedule file {str(path)!r} (write one with: dgenv tune-time-only ENV --out FILE)")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"time-only: {path} is not JSON ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ValueError(f"time-only: {path} is not a time-only schedule (field 'format')")
+    if data.get("case") != case:
+        raise ValueError(f"time-only: {path} is for case {data.get('case')!r}, the benchmark runs {case!r}")
+    if len(data.get("settings", [])) != len(data.get("agents", [])) or len(data.get("trip_s", [])) != len(
+            data.get("agents", [])):
+        raise ValueError(f"time-only: {path}: fields 'settings' and 'trip_s' need one entry per agent")
+    if data.get("search", {}).get("segments_s", list(SEGMENTS)) != list(SEGMENTS):
+        raise ValueError(f"time-only: {path}: field 'search.segments_s' differs from {list(SEGMENTS)}")
+    return data
+
+
+class TimeOnly:
+    """The benchmark policy of a schedule (discrete mode): at interval start ``t`` it applies the
+    setting of the segment holding ``t - t_onset`` (the case's own before the onset) and trips a
+    DG at its trip time; it never reads the grid."""
+
+    mode = "discrete"
+    env_options = {}
+
+    def __init__(self, schedule: dict):
+        self.schedule = schedule
+        self.setting = np.array(schedule["settings"], dtype=np.int64)
+        self.trip = np.array([np.inf if t is None else float(t) for t in schedule["trip_s"]])
+
+    def start(self, env, infos, index: int) -> None:
+        core = env.unwrapped.core
+        if list(core.agents) != list(self.schedule["agents"]):
+            raise ValueError(f"time-only: the schedule's agents {self.schedule['agents']} are not the env's "
+                             f"{list(core.agents)}")
+        if self.setting.max() >= core.K:
+            raise ValueError(f"time-only: the schedule uses setting {int(self.setting.max())}, the env has {core.K}")
+        self.core, self.T, self.K = core, env.unwrapped.cfg.control_interval, core.K
+        self.k0 = env.unwrapped.cfg.initial_setting
+        scn = infos[env.possible_agents[0]]["scenario"]
+        self.t_on = scn.t_disturbance if scn.t_disturbance is not None else 0.0
+        self.edges = self.t_on + np.asarray(SEGMENTS)
+        self.trip_step = np.where(np.isfinite(self.trip), np.round((self.t_on + self.trip) / self.T), -1)
+
+    def __call__(self, obs, infos) -> dict:
+        step = int(self.core.steps[0])
+        t = step * self.T
+        seg = int(np.searchsorted(self.edges, t + 1e-9, side="right")) - 1
+        out = {}
+        for i, a in enumerate(self.core.agents):
+            if a not in obs:
+                continue
+            want = self.k0 if seg < 0 else int(self.setting[i, min(seg, len(SEGMENTS) - 2)])
+            act = self.K + 1 if self.trip_step[i] == step else (want + 1 if want != self.core.setting[0, i] else 0)
+            out[a] = act if infos[a]["action_mask"][act] else 0
+        return out
+
+
+def add_cli(sub) -> None:
+    """Register ``dgenv tune-time-only ENV --out FILE [--n N] [--particles P] [--generations G] [--seed S]``."""
+    p = sub.add_parser("tune-time-only", help="tune the time-only reference schedule on the train set")
+    p.add_argument("env", help="environment: case, module (ieee37_3mt_v0) or Gymnasium id")
+    p.add_argument("--out", required=True, help="schedule file to write (JSON)")
+    p.add_argument("--n", type=int, default=48, help="train scenarios in the objective (default 48)")
+    p.add_argument("--particles", type=int, default=16, help="swarm size (default 16)")
+    p.add_argument("--generations", type=int, default=8, help="generations (default 8)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_tune)
+
+
+def cmd_tune(args) -> int:
+    from .atomic import write_text_atomic
+
+    out = Path(args.out)
+    if out.is_dir():
+        raise ValueError(f"out: {out} is a directory; give a file name")
+    res = tune(args.env, args.n, args.particles, args.generations, args.seed, not args.quiet)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out, json.dumps(res, indent=1) + "\n")
+    print(f"mean cost on {len(res['scenarios'])} train scenarios: {res['mean_cost_train']:.4f} kWh-eq.; "
+          f"settings {res['settings']}, trips {res['trip_s']}")
+    print(f"wrote {out}")
+    return 0
