@@ -34,28 +34,13 @@ import math
 
 import numpy as np
 
-from .envs.cost import (CostWeights, blackout_load_mw, cost_weights, dead_load_mw, episode_cost, j_cost_kwh,
-                        trip_permitted, update_held, RIDE_THROUGH_V, KWH_PER_MWS)
+from .envs.cost import (KWH_PER_MWS, RIDE_THROUGH_V, blackout_load_mw, case_weights, dead_load_mw, episode_cost,
+                        j_cost_kwh, trip_permitted, update_held)
 
 SCORE_FIXED, SCORE_ORACLE, SCORE_FLOOR = 0.0, 100.0, -100.0
 DELTA_SHARE = 0.01                 # no-headroom floor of the score's denominators, share of c_worst
 RESAMPLES = 2000
 FAILURES = ("loss of synchronism", "voltage collapse", "diverged", "frequency out of range")
-
-
-def nominal_dg_mw(case: str) -> np.ndarray:
-    """Real power (MW) of every power-flow generator not at an infinite bus, at the nominal point."""
-    from .scenarios import system_for
-
-    s = system_for(case)
-    inf = {s.net.bus_ids[i] for i in s.infinite_bus}
-    return np.array([s.pf.gen_s[r["idx"]].real * s.case.mva for m in ("PV", "Slack") for r in s.case.records(m)
-                     if r["bus"] not in inf])
-
-
-def case_weights(case: str, horizon: float) -> CostWeights:
-    """The cost weights of ``case`` (fixed per case: ``w_j`` at the nominal dispatch)."""
-    return cost_weights(case, nominal_dg_mw(case), horizon)
 
 
 class CostTracker:

@@ -83,6 +83,21 @@ def cost_weights(case: str, p0_mw, horizon: float) -> CostWeights:
     return CostWeights(W_GEN, W_ENS, (w.w_speed / w.w_offline) * mean_mw * KWH_PER_MWS, float(horizon))
 
 
+def nominal_dg_mw(case: str) -> np.ndarray:
+    """Real power (MW) of every power-flow generator not at an infinite bus, at the nominal point."""
+    from ..scenarios import system_for
+
+    s = system_for(case)
+    inf = {s.net.bus_ids[i] for i in s.infinite_bus}
+    return np.array([s.pf.gen_s[r["idx"]].real * s.case.mva for m in ("PV", "Slack") for r in s.case.records(m)
+                     if r["bus"] not in inf])
+
+
+def case_weights(case: str, horizon: float) -> CostWeights:
+    """The cost weights of ``case`` (fixed per case: ``w_j`` at the nominal dispatch)."""
+    return cost_weights(case, nominal_dg_mw(case), horizon)
+
+
 def trip_permitted(v_pu: float, held_s, f_hz: float, f_nominal_hz: float) -> bool:
     """Whether IEEE 1547-2018 Category III lets a DG trip now (module docstring).
 
