@@ -15,8 +15,11 @@ give a DG up.
 **Search.** Every candidate is an episode of the environment (its episode core, same rules,
 verdicts and cost) in one batched simulator call per control interval, the swarm's particles
 side by side. First a seeded population: the case's settings held (fixed PSS), every constant
-setting, every DG tripped alone at the onset and at the fault's clearing, all DGs tripped at the
-onset. Then a particle swarm (:func:`dgenv.baselines.pso.pso`'s update rule: inertia 0.7,
+setting, and every non-empty set of DGs tripped together at every 40 ms of the first second after
+the onset and at the fault's clearing (the others riding through with the case's setting): a
+trip is the decision that carries most of the feeders' headroom, and its timing matters (a trip
+while the rotor runs above 61.8 Hz is permitted by IEEE 1547-2018 Category III, one a few
+intervals earlier is not). Then a particle swarm (:func:`dgenv.baselines.pso.pso`'s update rule: inertia 0.7,
 cognitive and social weights 1.5) over the continuous encoding (a setting index ``floor(u)`` per
 segment, a trip time where the trip gene is positive), seeded with the best of that population.
 The best schedule found is the oracle; it is never worse than fixed PSS, which is in the seeds.
@@ -43,6 +46,7 @@ import numpy as np
 FORMAT, SCHEMA = "dgenv-headroom", 1
 SEGMENTS = (0.0, 0.04, 0.1, 0.2, 0.4, 0.7, 1.0)       # s after the onset; the schedule's segment edges
 TRIP_WINDOW = 1.0                                      # s after the onset in which a trip may be placed
+TRIP_GRID = tuple(np.round(np.arange(0.0, TRIP_WINDOW + 1e-9, 0.04), 2))   # seeded trip times after the onset, s
 INERTIA, C_COGNITIVE, C_SOCIAL = 0.7, 1.5, 1.5
 POLICIES = ("fixed-pss", "no-pss", "oracle")
 
@@ -91,8 +95,10 @@ def encode(s: Schedules, K: int) -> np.ndarray:
     return x.reshape(P, A * (S + 1))
 
 
-def seed_schedules(K: int, A: int, case_setting: int, clear_s: float) -> Schedules:
-    """The seeded population (module docstring): fixed PSS first."""
+def seed_schedules(K: int, A: int, case_setting: int, clear_s: float, interval: float = 0.02) -> Schedules:
+    """The seeded population (module docstring): fixed PSS first, then every constant setting,
+    then every non-empty set of DGs tripped together at each time of :data:`TRIP_GRID` after the
+    onset (and at the clearing), the others keeping the case's setting."""
     S = len(SEGMENTS) - 1
     settings, trips = [], []
 
@@ -105,12 +111,10 @@ def seed_schedules(K: int, A: int, case_setting: int, clear_s: float) -> Schedul
     for k in range(K):
         if k != case_setting:
             add(k, never)
-    for t in sorted({0.0, clear_s}):
-        for a in range(A):
-            trip = list(never)
-            trip[a] = t
-            add(case_setting, trip)
-    add(case_setting, [0.0] * A)
+    times = sorted({round(float(t) / interval) * interval for t in (*TRIP_GRID, clear_s)})
+    for mask in range(1, 2 ** A):
+        for t in times:
+            add(case_setting, [t if mask >> a & 1 else np.inf for a in range(A)])
     return Schedules(np.stack(settings), np.stack(trips))
 
 
@@ -186,7 +190,7 @@ def search(ev: Evaluator, scenario, particles: int, generations: int, seed: int 
     K, A = ev.K, ev.A
     k0 = ev.cfg.initial_setting
     clear = _clearing_after_onset(scenario)
-    seeds = seed_schedules(K, A, k0, clear)
+    seeds = seed_schedules(K, A, k0, clear, ev.cfg.control_interval)
     rows = []
     for lo in range(0, len(seeds), ev.batch):
         part = Schedules(seeds.setting[lo:lo + ev.batch], seeds.trip[lo:lo + ev.batch])

@@ -54,7 +54,7 @@ def tune(env_name: str, n: int = 48, particles: int = 16, generations: int = 8, 
     scns = train[::max(1, len(train) // n)][:n]
     ev = Evaluator(case, batch=max(particles, 8))
     K, A = ev.K, ev.A
-    seeds = seed_schedules(K, A, ev.cfg.initial_setting, SEED_CLEAR_S)
+    seeds = seed_schedules(K, A, ev.cfg.initial_setting, SEED_CLEAR_S, ev.cfg.control_interval)
     bar = None
     if progress:
         from tqdm.auto import tqdm

@@ -21,7 +21,7 @@ def head(tmp_path_factory):
 
 
 def test_encoding_round_trip():
-    s = seed_schedules(5, 3, 1, 0.1)
+    s = seed_schedules(5, 3, 1, 0.1, 0.02)
     back = decode(encode(s, 5), 5, 3, 0.02)
     assert np.array_equal(back.setting, s.setting)
     assert np.array_equal(np.isfinite(back.trip), np.isfinite(s.trip))
