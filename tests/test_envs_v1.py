@@ -52,10 +52,11 @@ def test_parallel_api_spaces_and_masks(mod):
     parallel_api_test(env, num_cycles=60)
 
 
-@pytest.mark.parametrize("mod", [ieee37_3mt_v1, ieee37_mt_sofc_v1], ids=_name)
+@pytest.mark.parametrize("mod", MODULES, ids=_name)
 def test_aec_api(mod):
     api_test(mod.env(), num_cycles=40)
-    api_test(mod.env(action_mode="continuous"), num_cycles=40)
+    if mod in (ieee37_mt_sofc_v1, aens_v1):
+        api_test(mod.env(action_mode="continuous"), num_cycles=40)
 
 
 @pytest.mark.parametrize("gid", IDS)

@@ -184,3 +184,41 @@ def lever_channels(discrete, setting, params, sizes_p, fuel_ref, ref0, floor, vo
 def as_array(values, dtype) -> np.ndarray:
     """A contiguous array of ``values`` (the compiled functions' argument form)."""
     return np.ascontiguousarray(np.asarray(values, dtype=dtype))
+
+
+@_jit
+def charge_interval(idx, dead_mw, j_lca, p0, w_j, cap_kwh_per_mw, w_ens, kwh_per_mws, interval, win, new, period,
+                    limits, below, connected, held, jcost, step_own, step_team, e_ns, j_sum, j_cost_sum):
+    """One interval's J and dead-load charges of slots ``idx`` (``dgenv.envs.cost_reward``), in place.
+
+    Load not served ``dead_mw[b] * interval`` (kWh into ``e_ns``, ``w_ens`` per kWh into
+    ``step_team``); each DG's capped J term ``min(w_j * J, cap_kwh_per_mw * P0)``
+    (``dgenv.envs.cost.j_cost_kwh``), its increment into ``step_own``; the ride-through timers
+    ``held[b, a, j]`` advanced by the interval's last ``new`` voltage samples of the window
+    (``dgenv.envs.cost.update_held``: ``+period`` while beyond ``limits[j]``, below it where
+    ``below[j]``, else 0) and cleared while the DG is disconnected.
+    """
+    W = win.shape[3]
+    for i in range(idx.shape[0]):
+        b = idx[i]
+        ens = dead_mw[b] * interval * kwh_per_mws
+        e_ns[b] += ens
+        step_team[b] += w_ens * ens
+        js = 0.0
+        cs = 0.0
+        for a in range(j_lca.shape[1]):
+            jc = min(w_j * j_lca[b, a], cap_kwh_per_mw * max(p0[b, a], 0.0))
+            step_own[b, a] += jc - jcost[b, a]
+            jcost[b, a] = jc
+            js += j_lca[b, a]
+            cs += jc
+            for r in range(W - new, W):
+                v = win[b, a, 0, r]
+                for j in range(limits.shape[0]):
+                    bad = v < limits[j] if below[j] else v > limits[j]
+                    held[b, a, j] = held[b, a, j] + period if bad else 0.0
+            if not connected[b, a]:
+                for j in range(limits.shape[0]):
+                    held[b, a, j] = 0.0
+        j_sum[b] = js
+        j_cost_sum[b] = cs

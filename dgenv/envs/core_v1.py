@@ -183,13 +183,15 @@ class EpisodeCoreV1(EpisodeCore):
     def _finish_step(self, idx, res):
         led, cfg = self.ledger, self.cfg
         new = min(cfg.samples_per_step, cfg.obs_window)
-        conn = self.connected[idx]
-        led.charge_interval(idx, self._dead[idx], self.j_lca[idx], self.win[idx][:, :, 0, -new:],
-                            cfg.obs_sample_period, conn)
-        for i in np.flatnonzero(self.done[idx]):
-            b = int(idx[i])
-            left = cfg.horizon - self.steps[b] * cfg.control_interval
-            led.charge_end(self.entry[b], b, left, self.verdict[b] in FAILURES, self.connected[b])
+        led.charge_interval(idx, self._dead, self.j_lca, self.win, new, cfg.obs_sample_period, self.connected)
+        ended = idx[self.done[idx]]
+        if ended.size:
+            left = cfg.horizon - self.steps[ended] * cfg.control_interval
+            early = left > 1e-9
+            if early.any():
+                bs = ended[early]
+                failed = np.array([self.verdict[b] in FAILURES for b in bs.tolist()])
+                led.charge_end([self.entry[b] for b in bs.tolist()], bs, left[early], failed, self.connected[bs])
         led.close_interval(idx)
         scale = self.reward_scale
         res.rewards[idx] = -(led.step_own[idx] + led.step_team[idx, None]) / scale

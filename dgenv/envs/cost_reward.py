@@ -12,7 +12,9 @@ each agent's own DG and terms of the team, and each interval's increment is char
   whole-horizon generation); ``w_gen * P0_i * H`` once more when a disconnection was ordered
   inside the ride-through region (:func:`dgenv.envs.cost.trip_permitted` false, IEEE 1547-2018
   Category III, judged on the last voltage and frequency samples before the order and the
-  timers of :func:`dgenv.envs.cost.update_held`, which restart while the DG is disconnected).
+  timers of :func:`dgenv.envs.cost.update_held`, which restart while the DG is disconnected;
+  the J cap, the timers and the trip rule are evaluated over the batch by compiled or
+  vectorised equivalents of the cost module's functions, tested equal to them).
 - **team**, charged to every agent: ``w_ens * P_dead * T`` (the load of islands without a source,
   :func:`dgenv.envs.cost.dead_load_mw`, in the switching state at the interval's end), and
   when the episode ends at ``t_e < H``: after a failure ``w_gen * sum P0_i (H - t_e)`` over the
@@ -32,8 +34,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _fast_v1
 from .cost import F_RIDE_THROUGH_HZ, KWH_PER_MWS, RIDE_THROUGH_V, V_CEASE, blackout_load_mw, dead_load_mw, \
-    j_cost_kwh, update_held
+    j_cost_kwh
 
 #: default kWh-equivalent per reward unit (a typical episode return of 1-10 in magnitude)
 REWARD_SCALE = {"ieee37_2mt": 0.05, "ieee37_3mt": 0.05, "ieee37_mt_sofc": 0.05, "aens": 0.2}
@@ -99,8 +102,9 @@ class CostLedger:
         self.team = np.zeros(n)
         self.step_own = np.zeros((n, A))
         self.step_team = np.zeros(n)
-        self._dead = {}
         self._memo = {}
+        self._limits = np.array([r[0] for r in RIDE_THROUGH_V])
+        self._below = np.array([r[1] == "below" for r in RIDE_THROUGH_V])
 
     def reset(self, idx, p0_mw) -> None:
         """Episode starts in slots ``idx`` with DG powers ``p0_mw`` (``(len(idx), A)``, MW)."""
@@ -134,57 +138,65 @@ class CostLedger:
 
     def dead_mw(self, entry, bs) -> np.ndarray:
         """Load (MW) of islands without a source in the present network state of slots ``bs``
-        of ``entry`` (memoised per network state)."""
+        of ``entry`` (memoised per network state: a table over the Simulator's state pool)."""
         sim = entry.sim
-        out = np.empty(len(bs))
-        for i, b in enumerate(np.asarray(bs).tolist()):
-            key = (id(entry), int(sim._cur[b]))
-            mw = self._dead.get(key)
-            if mw is None:
-                mw = self._dead[key] = dead_load_mw(entry.system, sim._cond[b])
-            out[i] = mw
+        cur = sim._cur[bs]
+        tab = getattr(entry, "v1_dead", None)
+        top = int(cur.max()) + 1 if len(bs) else 0
+        if tab is None or tab.size < top:
+            grown = np.full(max(top, 8, 0 if tab is None else 2 * tab.size), np.nan)
+            if tab is not None:
+                grown[:tab.size] = tab
+            tab = entry.v1_dead = grown
+        out = tab[cur]
+        miss = np.isnan(out)
+        if miss.any():
+            for i in np.flatnonzero(miss):
+                k = int(cur[i])
+                if np.isnan(tab[k]):
+                    tab[k] = dead_load_mw(entry.system, sim._cond[int(bs[i])])
+            out = tab[cur]
         return out
 
-    def charge_interval(self, idx, dead_mw, j_lca, samples, period: float, connected) -> None:
-        """This interval's J and dead-load charges for slots ``idx``: ``dead_mw`` ``(len,)``,
-        ``j_lca`` ``(len, A)`` the DGs' J so far, ``samples`` ``(len, A, R)`` the interval's
-        terminal-voltage samples (pu) ``period`` s apart, ``connected`` ``(len, A)`` after the
+    def charge_interval(self, idx, dead_mw, j_lca, win, new: int, period: float, connected) -> None:
+        """This interval's J and dead-load charges for slots ``idx`` (compiled,
+        :func:`dgenv.envs._fast_v1.charge_interval`): ``dead_mw`` ``(n,)`` MW, ``j_lca`` ``(n, A)``
+        the DGs' J so far, ``win`` the observation windows (the last ``new`` voltage samples,
+        ``period`` s apart, advance the ride-through timers), ``connected`` ``(n, A)`` after the
         interval's switching."""
         w = self.weights
-        ens = dead_mw * self.T * KWH_PER_MWS
-        self.terms["e_ns_kwh"][idx] += ens
-        jc = j_cost_kwh(j_lca, self.p0[idx], w)
-        self.step_own[idx] += jc - self.jcost[idx]
-        self.jcost[idx] = jc
-        self.terms["j_lca"][idx] = j_lca.sum(axis=1)
-        self.terms["j_cost_kwh"][idx] = jc.sum(axis=1)
-        self.step_team[idx] += w.w_ens * ens
-        held = self.held[idx]
-        for r in range(samples.shape[2]):
-            update_held(held, samples[:, :, r], period)
-        held[~connected] = 0.0
-        self.held[idx] = held
+        _fast_v1.charge_interval(idx, dead_mw, j_lca, self.p0, w.w_j, w.w_gen * w.rt_trip_s * KWH_PER_MWS, w.w_ens,
+                                 KWH_PER_MWS, self.T, win, int(new), float(period), self._limits, self._below,
+                                 connected, self.held, self.jcost, self.step_own, self.step_team,
+                                 self.terms["e_ns_kwh"], self.terms["j_lca"], self.terms["j_cost_kwh"])
 
-    def charge_end(self, entry, b: int, left: float, failed: bool, connected) -> None:
-        """The rest of the horizon (``left`` s) of an episode that ended early in slot ``b``."""
+    def charge_end(self, entries, bs, left, failed, connected) -> None:
+        """The rest of the horizon of the episodes that ended early in slots ``bs`` (``entries``
+        their Simulator entries; ``left`` ``(len,)`` s to the horizon, ``failed`` ``(len,)``
+        bool, ``connected`` ``(len, A)``)."""
         w = self.weights
-        if left <= 0:
-            return
-        if failed:
-            gen = float((self.p0[b] * connected).sum()) * left * KWH_PER_MWS
-            self.terms["e_gen_kwh"][b] += gen
-            self.step_team[b] += w.w_gen * gen
-        fn = blackout_load_mw if failed else dead_load_mw
-        ens = remaining_load_mws(entry, b, left, lambda system, cond: self._load(fn, system, cond)) * KWH_PER_MWS
-        self.terms["e_ns_kwh"][b] += ens
-        self.step_team[b] += w.w_ens * ens
+        gen = (self.p0[bs] * connected).sum(axis=1) * np.where(failed, left, 0.0) * KWH_PER_MWS
+        self.terms["e_gen_kwh"][bs] += gen
+        self.step_team[bs] += w.w_gen * gen
+        for e, b, t_left, bad in zip(entries, bs.tolist(), left.tolist(), failed.tolist()):
+            ens = remaining_load_mws(e, b, t_left, self._blackout if bad else self._dead_load) * KWH_PER_MWS
+            self.terms["e_ns_kwh"][b] += ens
+            self.step_team[b] += w.w_ens * ens
 
-    def _load(self, fn, system, cond) -> float:
-        """``fn(system, cond)`` (MW), memoised per function, system and network state."""
-        key = (fn, id(system), cond)
+    def _blackout(self, system, cond) -> float:
+        """:func:`blackout_load_mw`, memoised per system and network state."""
+        key = (0, system, cond)
         mw = self._memo.get(key)
         if mw is None:
-            mw = self._memo[key] = fn(system, cond)
+            mw = self._memo[key] = blackout_load_mw(system, cond)
+        return mw
+
+    def _dead_load(self, system, cond) -> float:
+        """:func:`dead_load_mw`, memoised per system and network state."""
+        key = (1, system, cond)
+        mw = self._memo.get(key)
+        if mw is None:
+            mw = self._memo[key] = dead_load_mw(system, cond)
         return mw
 
     def close_interval(self, idx) -> None:
