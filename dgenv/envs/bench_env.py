@@ -16,6 +16,17 @@ Each figure is given against wall time and against the process's CPU time (``_cp
 machine shared with other work the CPU-time figure is the single-core cost. ``kernel_share``
 is the fraction of the batched step spent in the compiled simulator call. Targets:
 2,000 steps/s single and 30,000 env-steps/s batched, on one core.
+
+The v1 tasks (``dgenv.envs.v1``) are measured the same way in the same run, under ``"v1"``:
+random legal component actions for the parallel env (each of ``[pss, fuel, vref, breaker]``
+drawn among its legal choices), ``action_space.sample()`` for the vector env, with the v1
+defaults (reconnection on, agents stay after tripping, the ship's isolate action);
+``["v1"]["batched_ratio"]`` is v1's batched CPU rate over v0's, per case. Random actions end
+v1 episodes more often than v0's (the breaker component alone disconnects or isolates a DG in
+half the draws on the ship, against one in seven for v0's ``Discrete(7)``), so the batched
+figures also measure episode turnover; ``["v1"]["batched_keep"]`` measures both versions with
+every agent keeping everything (the same episodes, no trips) and ``batched_keep_ratio`` compares
+the per-step cost of the two interfaces alone.
 """
 
 from __future__ import annotations
@@ -28,25 +39,32 @@ TARGET_SINGLE, TARGET_BATCHED = 2000.0, 30000.0
 CASES = ("ieee37_2mt", "ieee37_3mt", "ieee37_mt_sofc", "aens")
 
 
-def _single(case: str, steps: int, seed: int) -> dict:
-    from . import make_parallel
+def _legal(mask, u) -> int:
+    legal = np.flatnonzero(mask)
+    return int(legal[int(u * legal.size)])
 
-    env = make_parallel(case)
+
+def _single(case: str, steps: int, seed: int, version: int = 0) -> dict:
+    from . import make_parallel
+    from .defaults import ENVS, ENVS_V1
+
+    env = make_parallel((ENVS_V1 if version else ENVS)[case].name)
     rng = np.random.default_rng(seed)
     obs, infos = env.reset(seed=seed)
 
     def run(n):
         nonlocal infos
         episodes = 0
-        u = rng.random((n, len(env.possible_agents)))
+        u = rng.random((n, len(env.possible_agents), 4))
         for k in range(n):
             if not env.agents:
                 _, infos = env.reset()
                 episodes += 1
             acts = {}
             for i, a in enumerate(env.agents):
-                legal = np.flatnonzero(infos[a]["action_mask"])
-                acts[a] = int(legal[int(u[k, i] * legal.size)])
+                m = infos[a]["action_mask"]
+                acts[a] = np.array([_legal(c, u[k, i, j]) for j, c in enumerate(m)]) if version \
+                    else _legal(m, u[k, i, 0])
             _, _, _, _, infos = env.step(acts)
         return episodes
 
@@ -58,14 +76,16 @@ def _single(case: str, steps: int, seed: int) -> dict:
             "dt_s": env.core.entry[0].sim.dt}
 
 
-def _batched(case: str, num_envs: int, steps: int, seed: int) -> dict:
+def _batched(case: str, num_envs: int, steps: int, seed: int, version: int = 0, keep: bool = False) -> dict:
     from ..sim import engine
+    from .v1 import DGVectorEnvV1
     from .vector import DGVectorEnv
 
-    vec = DGVectorEnv(case, num_envs=num_envs)
+    vec = (DGVectorEnvV1 if version else DGVectorEnv)(case, num_envs=num_envs)
     vec.reset(seed=seed)
     vec.action_space.seed(seed)
-    acts = [vec.action_space.sample() for _ in range(64)]
+    acts = [np.zeros(vec.action_space.shape, dtype=vec.action_space.dtype)] if keep else \
+        [vec.action_space.sample() for _ in range(64)]
     warm = max(5, steps)
     c0 = time.process_time()
     for k in range(warm):
@@ -98,11 +118,13 @@ def _batched(case: str, num_envs: int, steps: int, seed: int) -> dict:
             "warmup_env_steps_per_s_cpu": cold}
 
 
-def env_bench(json: bool = True, quick: bool = False, cases=CASES, num_envs: int = 64, seed: int = 0) -> dict:
+def env_bench(json: bool = True, quick: bool = False, cases=CASES, num_envs: int = 64, seed: int = 0,
+              v1: bool = True) -> dict:
     """Measure and return the environment benchmark (module docstring) as a JSON-ready dict.
 
-    ``quick``: fewer steps (a smoke test). ``json`` is accepted for the CLI's symmetry; the
-    result is always a plain dict of numbers and strings.
+    ``quick``: fewer steps (a smoke test); ``v1``: measure the v1 tasks too, each case right
+    after its v0 task. ``json`` is accepted for the CLI's symmetry; the result is always a plain
+    dict of numbers and strings.
     """
     from ..bench import _machine
 
@@ -111,10 +133,27 @@ def env_bench(json: bool = True, quick: bool = False, cases=CASES, num_envs: int
            "machine": _machine(), "simulator": "serial kernel (num_threads=1, the environments' default)",
            "targets": {"single_steps_per_s": TARGET_SINGLE, "batched_env_steps_per_s": TARGET_BATCHED},
            "single": {}, "batched": {}}
+    new, keep = {"single": {}, "batched": {}}, {}
     for case in cases:
         out["single"][case] = _single(case, single_steps, seed)
         out["batched"][case] = _batched(case, num_envs, batched_steps, seed)
-    out["meets_targets"] = {case: {"single": out["single"][case]["steps_per_s_cpu"] >= TARGET_SINGLE,
-                                   "batched": out["batched"][case]["env_steps_per_s_cpu"] >= TARGET_BATCHED}
-                            for case in cases}
+        if v1:
+            new["single"][case] = _single(case, single_steps, seed, version=1)
+            new["batched"][case] = _batched(case, num_envs, batched_steps, seed, version=1)
+            keep[case] = {"v0": _batched(case, num_envs, batched_steps, seed, keep=True),
+                          "v1": _batched(case, num_envs, batched_steps, seed, version=1, keep=True)}
+    out["meets_targets"] = _targets(out, cases)
+    if v1:
+        new["meets_targets"] = _targets(new, cases)
+        new["batched_ratio"] = {case: new["batched"][case]["env_steps_per_s_cpu"]
+                                / out["batched"][case]["env_steps_per_s_cpu"] for case in cases}
+        new["batched_keep"] = keep
+        new["batched_keep_ratio"] = {case: keep[case]["v1"]["env_steps_per_s_cpu"]
+                                     / keep[case]["v0"]["env_steps_per_s_cpu"] for case in cases}
+        out["v1"] = new
     return out
+
+
+def _targets(res: dict, cases) -> dict:
+    return {case: {"single": res["single"][case]["steps_per_s_cpu"] >= TARGET_SINGLE,
+                   "batched": res["batched"][case]["env_steps_per_s_cpu"] >= TARGET_BATCHED} for case in cases}
