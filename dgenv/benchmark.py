@@ -128,17 +128,33 @@ def parse_policies(spec) -> list:
 # ---------------------------------------------------------------- policies
 class _EnvPolicy:
     """Base of the environment policies: ``start`` at reset, ``__call__`` every interval (``mode``: the
-    action mode of the environment it runs in)."""
+    action mode of the environment it runs in).
+
+    The built-in policies think in v0's discrete actions (0 keep, ``k = 1..K`` setting ``k - 1``,
+    ``K + 1`` disconnect); :meth:`_legal` turns one into the action of the task the policy runs
+    in: itself on v0, ``[pss, 0, 0, 0]`` or ``[0, 0, 0, 1]`` (the power and voltage references held)
+    on v1, keep where the mask forbids it.
+    """
 
     mode = "discrete"
     env_options = {}
 
     def start(self, env, infos, index: int) -> None:
         self.env = env
+        core = env.unwrapped.core
+        self.v1 = getattr(core, "version", 0) == 1
+        self.K = core.K
 
-    @staticmethod
-    def _legal(infos, agent, action: int) -> int:
-        return action if infos[agent]["action_mask"][action] else 0
+    def _legal(self, infos, agent, action: int):
+        mask = infos[agent]["action_mask"]
+        if not self.v1:
+            return action if mask[action] else 0
+        out = np.zeros(4, dtype=np.int64)
+        if action == self.K + 1:
+            out[3] = 1 if mask[3][1] else 0
+        elif action:
+            out[0] = action if mask[0][action] else 0
+        return out
 
 
 class Constant(_EnvPolicy):
@@ -152,8 +168,9 @@ class Constant(_EnvPolicy):
 
 
 class RandomLegal(_EnvPolicy):
-    """A uniformly drawn legal action per agent and interval; episode ``index`` draws from
-    ``numpy.random.default_rng([seed, index])``, so results do not depend on the run order."""
+    """A uniformly drawn legal action per agent and interval (on v1 per component); episode
+    ``index`` draws from ``numpy.random.default_rng([seed, index])``, so results do not depend on
+    the run order."""
 
     def __init__(self, seed: int):
         self.seed = int(seed)
@@ -163,6 +180,9 @@ class RandomLegal(_EnvPolicy):
         self.rng = np.random.default_rng([self.seed, int(index)])
 
     def __call__(self, obs, infos) -> dict:
+        if self.v1:
+            return {a: np.array([int(self.rng.choice(np.flatnonzero(m))) for m in infos[a]["action_mask"]],
+                                dtype=np.int64) for a in obs}
         return {a: int(self.rng.choice(np.flatnonzero(infos[a]["action_mask"]))) for a in obs}
 
 
@@ -184,7 +204,7 @@ class IEEE1547Trip(_EnvPolicy):
         super().start(env, infos, index)
         cfg = env.unwrapped.cfg
         self.w, self.period = cfg.obs_window, cfg.obs_sample_period
-        self.trip = env.unwrapped.core.K + 1
+        self.trip = self.K + 1
         self.held = {a: [0.0] * len(self.bands) for a in env.possible_agents}
 
     def __call__(self, obs, infos) -> dict:
@@ -192,7 +212,7 @@ class IEEE1547Trip(_EnvPolicy):
         for a, o in obs.items():
             v = 1.0 + V_SCALE * np.asarray(o[:self.w], dtype=float)
             if not infos[a]["connected"]:
-                out[a] = 0
+                out[a] = self._legal(infos, a, 0)
                 continue
             trip = bool((v < self.v_fault).any())
             held = self.held[a]
@@ -201,7 +221,7 @@ class IEEE1547Trip(_EnvPolicy):
                     bad = x < limit if side == "below" else x >= limit
                     held[j] = held[j] + self.period if bad else 0.0
                     trip = trip or held[j] >= t_max - 1e-9
-            out[a] = self._legal(infos, a, self.trip) if trip else 0
+            out[a] = self._legal(infos, a, self.trip if trip else 0)
         return out
 
 
@@ -217,7 +237,7 @@ class AllTrip(_EnvPolicy):
     def start(self, env, infos, index: int) -> None:
         super().start(env, infos, index)
         core = env.unwrapped.core
-        self.w, self.trip = env.unwrapped.cfg.obs_window, core.K + 1
+        self.w, self.trip = env.unwrapped.cfg.obs_window, self.K + 1
         self.fuel_cell = {a: bool(core.is_sofc[i]) for i, a in enumerate(core.agents)}
 
     def __call__(self, obs, infos) -> dict:
@@ -231,7 +251,7 @@ class AllTrip(_EnvPolicy):
             if not self.fuel_cell[a]:
                 w = 1.0 + W_SCALE * o[self.w:2 * self.w]
                 bad = bad or bool((w < self.W_RANGE[0]).any() or (w > self.W_RANGE[1]).any())
-            out[a] = self._legal(infos, a, self.trip) if bad and infos[a]["connected"] else 0
+            out[a] = self._legal(infos, a, self.trip if bad and infos[a]["connected"] else 0)
         return out
 
 
@@ -249,7 +269,7 @@ class SharedLearned(_EnvPolicy):
             raise ValueError(f"policies: {self.name} was trained on observations of shape "
                              f"{self.model.observation_space.shape}, the benchmark env gives "
                              f"{env.observation_space(a0).shape}")
-        if getattr(self.model.action_space, "n", None) != env.action_space(a0).n:
+        if getattr(self.model.action_space, "n", None) != getattr(env.action_space(a0), "n", None):
             raise ValueError(f"policies: {self.name} has action space {self.model.action_space}, the benchmark env "
                              f"{env.action_space(a0)}")
 
@@ -355,8 +375,12 @@ def load_learned(path, name: str = None):
     return pol
 
 
-def make_policy(name: str, case: str, seed: int = 0):
-    """The policy object of one ``--policies`` entry (see the module docstring)."""
+def make_policy(name: str, env_name: str, seed: int = 0):
+    """The policy object of one ``--policies`` entry for task ``env_name`` (module docstring)."""
+    from .envs import info_for
+
+    info = info_for(env_name)
+    case = info.case
     if name == "no-pss":
         return Constant(1)
     if name == "fixed-pss":
@@ -368,8 +392,8 @@ def make_policy(name: str, case: str, seed: int = 0):
     if name == "time-only" or name.startswith(TIME_ONLY_PREFIX):
         from .time_only import TimeOnly, load_schedule, shipped_path
 
-        path = shipped_path(case) if name == "time-only" else name[len(TIME_ONLY_PREFIX):]
-        return TimeOnly(load_schedule(path, case))
+        path = shipped_path(env_name) if name == "time-only" else name[len(TIME_ONLY_PREFIX):]
+        return TimeOnly(load_schedule(path, case, info.version))
     if name == "random":
         return RandomLegal(seed)
     if name == "mas":
@@ -692,9 +716,12 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
     from .scenarios import get_set
 
     names = parse_policies(policies)
-    case = info_for(env_name).case
+    info = info_for(env_name)
+    case = info.case
     if not isinstance(failure_shared, (bool, np.bool_)):
         raise ValueError(f"failure_shared: must be True or False, got {failure_shared!r}")
+    if failure_shared and info.version != 0:
+        raise ValueError(f"failure_shared: a v0 reward option; {info.name}'s reward is the episode cost")
     if against not in names and against != ANCHOR:
         raise ValueError(f"against: {against!r} is not one of the policies ({', '.join(names)}) nor {ANCHOR}")
     shared = {"failure_shared": True, "agent_death": False} if failure_shared else {}
@@ -710,7 +737,7 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
         headroom = path if path is not None and path.is_file() else None
     oracle = load_headroom(headroom, [s.id for s in scns]) if headroom is not None else None
     runs = names if ANCHOR in names else names + [ANCHOR]
-    made = [(name, make_policy(name, case, seed)) for name in runs]
+    made = [(name, make_policy(name, env_name, seed)) for name in runs]
     envs = {}
 
     def env_for(pol):
@@ -722,7 +749,7 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
 
                 envs[key] = mas_env(case, scns, **shared)
             else:
-                envs[key] = make_parallel(case, scenarios=scns, action_mode=pol.mode,
+                envs[key] = make_parallel(info.name, scenarios=scns, action_mode=pol.mode,
                                           **{"agent_death": False, **opts, **shared})
         return envs[key]
 

@@ -29,8 +29,9 @@ policy (``fixed-pss``, ``no-pss``, ``oracle``) ``secure_share``, ``stable_share`
 ``cost_mean`` with 95 % intervals; ``headroom_secure_share``, ``headroom_stable_share`` (the
 oracle's share minus fixed PSS's) and ``headroom_cost`` (1 - the oracle's mean cost / fixed PSS's),
 with intervals from a bootstrap over scenario families; which lever carries the headroom (the
-share of the cost gained in scenarios whose best schedule trips a DG, and in those where settings
-alone do it); and every episode row with the oracle's schedule. ``headroom.md`` and
+share of the cost gained in scenarios whose best schedule trips or isolates a DG, in those where
+it moves a fuel or voltage reference without a trip, and in those where stabiliser settings alone
+do it); and every episode row with the oracle's schedule. ``headroom.md`` and
 ``headroom.png`` show the same numbers. ``dgenv benchmark --headroom DIR/headroom.json`` uses it;
 the shipped results of the standard tasks and sets are ``dgenv/data/headroom/<env>__<set>.json``
 (the same file, written by the command's defaults), which the benchmark uses when no file is given.
@@ -39,6 +40,7 @@ the shipped results of the standard tasks and sets are ``dgenv/data/headroom/<en
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -59,82 +61,203 @@ def shipped_path(env_name: str, set_name: str) -> Path:
 
 
 # ---------------------------------------------------------------- schedules
-class Schedules:
-    """Decoded schedules of a batch: ``setting[p, a, s]`` (setting index per segment) and
-    ``trip[p, a]`` (trip time after the onset, s; ``inf``: never)."""
+@dataclass(frozen=True)
+class Space:
+    """The levers a schedule sets per DG: ``K`` stabiliser settings, ``n_fuel`` fuel targets and
+    ``n_vref`` voltage-reference offsets (0 on v0 tasks), and whether a trip may be an isolation
+    (the ship's bus-tie, v1)."""
 
-    def __init__(self, setting: np.ndarray, trip: np.ndarray):
-        self.setting, self.trip = np.asarray(setting, dtype=np.int64), np.asarray(trip, dtype=float)
+    K: int
+    A: int
+    n_fuel: int = 0
+    n_vref: int = 0
+    isolate: bool = False
+
+    @property
+    def genes(self) -> int:
+        """Genes per DG: a setting, fuel and vref gene per segment, a trip gene, an isolate gene."""
+        S = len(SEGMENTS) - 1
+        return S * (1 + (self.n_fuel > 0) + (self.n_vref > 0)) + 1 + int(self.isolate)
+
+    def bounds(self) -> tuple:
+        S = len(SEGMENTS) - 1
+        lo, hi = [np.zeros(S)], [np.full(S, self.K - 1e-6)]
+        for n in (self.n_fuel, self.n_vref):
+            if n:
+                lo.append(np.zeros(S))
+                hi.append(np.full(S, n - 1e-6))
+        lo.append([-1.0])
+        hi.append([1.0])
+        if self.isolate:
+            lo.append([-1.0])
+            hi.append([1.0])
+        return np.tile(np.concatenate(lo), self.A), np.tile(np.concatenate(hi), self.A)
+
+
+class Schedules:
+    """Decoded schedules of a batch: per ``[p, a, s]`` the setting, fuel-target and
+    voltage-offset indices per segment (the last two all 0 on v0 tasks: the pre-fault reference,
+    no offset), per ``[p, a]`` the trip time after the onset (s; ``inf``: never) and whether the
+    trip is an isolation."""
+
+    def __init__(self, setting, trip, fuel=None, vref=None, iso=None):
+        self.setting = np.asarray(setting, dtype=np.int64)
+        self.trip = np.asarray(trip, dtype=float)
+        zero = np.zeros_like(self.setting)
+        self.fuel = zero if fuel is None else np.asarray(fuel, dtype=np.int64)
+        self.vref = zero if vref is None else np.asarray(vref, dtype=np.int64)
+        self.iso = np.zeros(self.trip.shape, dtype=bool) if iso is None else np.asarray(iso, dtype=bool)
 
     def __len__(self):
         return self.setting.shape[0]
 
+    def part(self, lo: int, hi: int) -> "Schedules":
+        return Schedules(self.setting[lo:hi], self.trip[lo:hi], self.fuel[lo:hi], self.vref[lo:hi], self.iso[lo:hi])
+
+    @staticmethod
+    def stack(items) -> "Schedules":
+        return Schedules(*(np.concatenate([getattr(s, f) for s in items]) for f in
+                           ("setting", "trip", "fuel", "vref", "iso")))
+
     def row(self, p: int) -> dict:
-        """One schedule as JSON-friendly lists (settings per segment, trip time or None)."""
-        return {"settings": self.setting[p].tolist(),
-                "trip_s": [None if not np.isfinite(t) else round(float(t), 4) for t in self.trip[p]]}
+        """One schedule as JSON-friendly lists (indices per segment, trip time or None)."""
+        out = {"settings": self.setting[p].tolist(),
+               "trip_s": [None if not np.isfinite(t) else round(float(t), 4) for t in self.trip[p]]}
+        if self.fuel[p].any() or self.vref[p].any() or self.iso[p].any():
+            out.update({"fuel": self.fuel[p].tolist(), "vref": self.vref[p].tolist(), "isolate": self.iso[p].tolist()})
+        return out
+
+    @staticmethod
+    def from_row(row: dict) -> "Schedules":
+        """The inverse of :meth:`row` (one schedule)."""
+        trip = np.array([[np.inf if t is None else float(t) for t in row["trip_s"]]])
+        setting = np.array([row["settings"]])
+        get = lambda k, like: np.array([row[k]]) if k in row else None   # noqa: E731
+        return Schedules(setting, trip, get("fuel", setting), get("vref", setting), get("isolate", trip))
 
 
-def decode(x: np.ndarray, K: int, A: int, interval: float) -> Schedules:
-    """Schedules of encodings ``x`` (``(P, A * (S + 1))``: per DG ``S`` setting genes in
-    ``[0, K)`` and one trip gene in ``[-1, 1]``)."""
+def decode(x: np.ndarray, space: Space, interval: float) -> Schedules:
+    """Schedules of encodings ``x`` (``(P, A * space.genes)``: per DG the setting genes in
+    ``[0, K)``, then the fuel and vref genes in ``[0, n)`` where the task has them, a trip gene in
+    ``[-1, 1]`` (positive: a trip at that share of :data:`TRIP_WINDOW`), an isolate gene)."""
     S = len(SEGMENTS) - 1
-    x = np.asarray(x, dtype=float).reshape(len(x), A, S + 1)
-    setting = np.clip(np.floor(x[:, :, :S]), 0, K - 1).astype(np.int64)
-    gene = x[:, :, S]
+    x = np.asarray(x, dtype=float).reshape(len(x), space.A, space.genes)
+    cell = lambda j, n: np.clip(np.floor(x[:, :, j * S:(j + 1) * S]), 0, n - 1).astype(np.int64)   # noqa: E731
+    setting = cell(0, space.K)
+    j = 1
+    fuel = vref = None
+    if space.n_fuel:
+        fuel, j = cell(j, space.n_fuel), j + 1
+    if space.n_vref:
+        vref, j = cell(j, space.n_vref), j + 1
+    gene = x[:, :, j * S]
     trip = np.where(gene > 0, np.round(np.clip(gene, 0, 1) * TRIP_WINDOW / interval) * interval, np.inf)
-    return Schedules(setting, trip)
+    iso = x[:, :, j * S + 1] > 0 if space.isolate else None
+    return Schedules(setting, trip, fuel, vref, iso)
 
 
-def encode(s: Schedules, K: int) -> np.ndarray:
-    """The inverse of :func:`decode` (setting genes at the middle of their cell)."""
+def encode(s: Schedules, space: Space) -> np.ndarray:
+    """The inverse of :func:`decode` (index genes at the middle of their cell)."""
     P, A, S = s.setting.shape
-    x = np.empty((P, A, S + 1))
-    x[:, :, :S] = s.setting + 0.5
-    x[:, :, S] = np.where(np.isfinite(s.trip), np.clip(s.trip / TRIP_WINDOW, 1e-3, 1.0), -0.5)
-    return x.reshape(P, A * (S + 1))
+    parts = [s.setting + 0.5]
+    if space.n_fuel:
+        parts.append(s.fuel + 0.5)
+    if space.n_vref:
+        parts.append(s.vref + 0.5)
+    parts.append(np.where(np.isfinite(s.trip), np.clip(s.trip / TRIP_WINDOW, 1e-3, 1.0), -0.5)[:, :, None])
+    if space.isolate:
+        parts.append(np.where(s.iso, 0.5, -0.5)[:, :, None])
+    return np.concatenate(parts, axis=2).reshape(P, A * space.genes)
 
 
-def seed_schedules(K: int, A: int, case_setting: int, clear_s: float, interval: float = 0.02) -> Schedules:
+def seed_schedules(space: Space, case_setting: int, clear_s: float, interval: float = 0.02) -> Schedules:
     """The seeded population (module docstring): fixed PSS first, then every constant setting,
     then every non-empty set of DGs tripped together at each time of :data:`TRIP_GRID` after the
-    onset (and at the clearing), the others keeping the case's setting."""
+    onset (and at the clearing), the others keeping the case's setting; on v1 tasks also every
+    fuel runback and voltage offset held by all DGs from the onset, the two strongest together,
+    and (with a bus-tie) each DG isolating at each grid time."""
+    K, A = space.K, space.A
     S = len(SEGMENTS) - 1
-    settings, trips = [], []
+    out = []
 
-    def add(k, trip):
-        settings.append(np.full((A, S), k))
-        trips.append(np.array(trip, dtype=float))
+    def add(k=case_setting, trip=None, fuel=0, vref=0, iso=None):
+        trip = [np.inf] * A if trip is None else trip
+        out.append(Schedules(np.full((1, A, S), k), np.array([trip], dtype=float), np.full((1, A, S), fuel),
+                             np.full((1, A, S), vref), None if iso is None else np.array([iso])))
 
-    never = [np.inf] * A
-    add(case_setting, never)
+    add()
     for k in range(K):
         if k != case_setting:
-            add(k, never)
+            add(k)
+    for f in range(1, space.n_fuel):
+        add(fuel=f)
+    for v in range(1, space.n_vref):
+        add(vref=v)
+    if space.n_fuel and space.n_vref:
+        add(fuel=space.n_fuel - 1, vref=space.n_vref - 1)
     times = sorted({round(float(t) / interval) * interval for t in (*TRIP_GRID, clear_s)})
     for mask in range(1, 2 ** A):
         for t in times:
-            add(case_setting, [t if mask >> a & 1 else np.inf for a in range(A)])
-    return Schedules(np.stack(settings), np.stack(trips))
+            add(trip=[t if mask >> a & 1 else np.inf for a in range(A)])
+    if space.isolate:
+        for a in range(A):
+            for t in times:
+                add(trip=[t if b == a else np.inf for b in range(A)], iso=[b == a for b in range(A)])
+    return Schedules.stack(out)
 
 
 # ---------------------------------------------------------------- evaluation
 class Evaluator:
-    """Episodes of one scenario under a batch of schedules, on one batched episode core."""
+    """Episodes of one scenario under a batch of schedules, on one batched episode core of the
+    task ``env_name`` (v0 or v1: its version picks the core and the levers)."""
 
-    def __init__(self, case: str, batch: int, **options):
-        from .envs.core import EpisodeCore
-        from .envs.dg_parallel import make_config
+    def __init__(self, env_name: str, batch: int, **options):
+        from .envs import info_for
         from .score import CostTracker
 
+        info = info_for(env_name)
+        self.version = info.version
         opts = {"agent_death": False, **options}
-        self.cfg = make_config(case, None, **opts)
+        if self.version == 0:
+            from .envs.core import EpisodeCore
+            from .envs.dg_parallel import make_config
+
+            self.cfg = make_config(info.case, None, **opts)
+            self.core = EpisodeCore(self.cfg, batch)
+        else:
+            from .envs.core_v1 import EpisodeCoreV1
+            from .envs.v1 import make_config_v1
+
+            self.cfg, scale = make_config_v1(info.case, None, opts)
+            self.core = EpisodeCoreV1(self.cfg, batch, scale)
         if self.cfg.action_mode != "discrete":
             raise ValueError("headroom: the search needs action_mode='discrete'")
-        self.core = EpisodeCore(self.cfg, batch)
         self.tracker = CostTracker(self.core)
         self.batch = batch
         self.K, self.A = self.core.K, self.core.A
+        if self.version == 0:
+            self.space = Space(self.K, self.A)
+        else:
+            from .envs.levers import FUEL_LEVELS, VREF_OFFSETS
+
+            self.space = Space(self.K, self.A, len(FUEL_LEVELS), len(VREF_OFFSETS), self.core.iso_action >= 0)
+        self.case = info.case
+
+    def _actions(self, sched: Schedules, P: int, seg: int, step: int, trip_step) -> np.ndarray:
+        """The actions of every schedule at control step ``step`` (segment ``seg``, -1 before the onset)."""
+        core, k0 = self.core, self.cfg.initial_setting
+        s = min(max(seg, 0), len(SEGMENTS) - 2)
+        want = np.full((P, self.A), k0) if seg < 0 else sched.setting[:, :, s]
+        pss = np.where(want != core.setting[:P], want + 1, 0)
+        trip = trip_step == step
+        if self.version == 0:
+            act = np.where(trip, self.K + 1, pss)
+            legal = np.take_along_axis(core.mask[:P], act[:, :, None], axis=2)[:, :, 0] != 0
+            return np.where(legal, act, 0)
+        fuel = 1 + (np.zeros((P, self.A), dtype=np.int64) if seg < 0 else sched.fuel[:, :, s])
+        vref = 1 + (np.zeros((P, self.A), dtype=np.int64) if seg < 0 else sched.vref[:, :, s])
+        brk = np.where(trip, np.where(sched.iso, 3, 1), 0)
+        return np.stack([pss, fuel, vref, brk], axis=2)
 
     def run(self, scenario, sched: Schedules) -> list:
         """Episode rows (the benchmark's fields, ``policy`` left out) of ``scenario`` under every
@@ -151,22 +274,16 @@ class Evaluator:
         t_on = scenario.t_disturbance if scenario.t_disturbance is not None else 0.0
         edges = t_on + np.asarray(SEGMENTS)
         trip_step = np.where(np.isfinite(sched.trip), np.round((t_on + sched.trip) / T), -1).astype(np.int64)
-        k0 = cfg.initial_setting
         reward = np.zeros(P)
-        act = np.zeros((self.batch, self.A), dtype=np.int64)
+        act = np.zeros((self.batch, self.A) + ((4,) if self.version else ()), dtype=np.int64)
         for step in range(cfg.n_steps):
             idx = slots[~core.done[slots]]
             if not idx.size:
                 break
-            t = step * T
-            seg = int(np.searchsorted(edges, t + 1e-9, side="right")) - 1
-            want = np.full((P, self.A), k0) if seg < 0 else sched.setting[:, :, min(seg, len(SEGMENTS) - 2)]
-            act[:P] = np.where(want != core.setting[:P], want + 1, 0)
-            act[:P] = np.where(trip_step == step, self.K + 1, act[:P])
-            legal = np.take_along_axis(core.mask[:P], act[:P, :, None], axis=2)[:, :, 0] != 0
-            act[:P] = np.where(legal, act[:P], 0)
+            seg = int(np.searchsorted(edges, step * T + 1e-9, side="right")) - 1
+            act[:P] = self._actions(sched, P, seg, step, trip_step)
             res = core.step(idx, act)
-            reward[idx] += res.rewards[idx].sum(axis=1)
+            reward[idx] += (res.joint[idx] if self.version else res.rewards[idx].sum(axis=1))
             self.tracker.after_step(idx)
         rows = []
         fam = family_key(scenario)
@@ -184,23 +301,25 @@ class Evaluator:
                          "schedule": sched.row(p)})
         return rows
 
+    def run_all(self, scenario, sched: Schedules) -> list:
+        """:meth:`run` over any number of schedules, ``batch`` at a time."""
+        rows = []
+        for lo in range(0, len(sched), self.batch):
+            rows += self.run(scenario, sched.part(lo, lo + self.batch))
+        return rows
+
 
 def search(ev: Evaluator, scenario, particles: int, generations: int, seed: int = 0) -> tuple:
     """``(fixed row, no-pss row, oracle row)`` of ``scenario`` (module docstring)."""
-    K, A = ev.K, ev.A
-    k0 = ev.cfg.initial_setting
-    clear = _clearing_after_onset(scenario)
-    seeds = seed_schedules(K, A, k0, clear, ev.cfg.control_interval)
-    rows = []
-    for lo in range(0, len(seeds), ev.batch):
-        part = Schedules(seeds.setting[lo:lo + ev.batch], seeds.trip[lo:lo + ev.batch])
-        rows += ev.run(scenario, part)
+    seeds = seed_schedules(ev.space, ev.cfg.initial_setting, _clearing_after_onset(scenario),
+                           ev.cfg.control_interval)
+    rows = ev.run_all(scenario, seeds)
     fixed = rows[0]
-    no_pss = next(r for r in rows if all(t is None for t in r["schedule"]["trip_s"])
-                  and all(v == 0 for s in r["schedule"]["settings"] for v in s))
+    no_pss = next(r for r, k in zip(rows, seeds.setting) if (k == 0).all() and r["trips"] == 0
+                  and "fuel" not in r["schedule"])
     best = min(rows, key=_key)
     if generations > 0 and particles > 0:
-        best = min(best, _swarm(ev, scenario, encode(seeds, K), rows, particles, generations, seed), key=_key)
+        best = min(best, _swarm(ev, scenario, encode(seeds, ev.space), rows, particles, generations, seed), key=_key)
     return fixed, no_pss, best
 
 
@@ -209,12 +328,9 @@ def _key(row):
 
 
 def _swarm(ev, scenario, seed_x, seed_rows, particles, generations, seed):
-    """Particle swarm over the schedule encoding, started from the seeds' best."""
-    K, A = ev.K, ev.A
+    """Particle swarm over the schedule encoding, a quarter of it started near the best seeds."""
     rng = np.random.default_rng(seed)
-    S = len(SEGMENTS) - 1
-    lo = np.tile(np.r_[np.zeros(S), -1.0], A)
-    hi = np.tile(np.r_[np.full(S, K - 1e-6), 1.0], A)
+    lo, hi = ev.space.bounds()
     order = np.argsort([r["cost"] for r in seed_rows])
     x = lo + rng.random((particles, lo.size)) * (hi - lo)
     take = order[:max(1, particles // 4)]
@@ -224,9 +340,7 @@ def _swarm(ev, scenario, seed_x, seed_rows, particles, generations, seed):
     pbest, pcost = x.copy(), np.full(particles, np.inf)
     gbest, gcost, grow = seed_x[order[0]].copy(), seed_rows[order[0]]["cost"], seed_rows[order[0]]
     for _ in range(generations):
-        rows = []
-        for a in range(0, particles, ev.batch):
-            rows += ev.run(scenario, decode(x[a:a + ev.batch], K, A, ev.cfg.control_interval))
+        rows = ev.run_all(scenario, decode(x, ev.space, ev.cfg.control_interval))
         cost = np.array([r["cost"] for r in rows])
         better = cost < pcost
         pbest[better], pcost[better] = x[better], cost[better]
@@ -262,7 +376,7 @@ def run_headroom(env_name: str, scenarios: str = "test", out_dir=None, n: int = 
             raise ValueError(f"{name}: must be an integer >= {low}, got {value!r}")
     case = info_for(env_name).case
     scns = list(get_set(scenarios, case))[:n]
-    ev = Evaluator(case, batch=max(particles, 8))
+    ev = Evaluator(env_name, batch=max(particles, 8))
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -300,12 +414,18 @@ def summarise_headroom(env_name, case, set_name, by: dict, seed: int, search_opt
     sec = [np.array([r["secure"] for r in x], dtype=float) for x in (f, o)]
     stb = [np.array([r["stable"] for r in x], dtype=float) for x in (f, o)]
     trips = np.array([any(t is not None for t in r["schedule"]["trip_s"]) for r in o])
+    refs = np.array([("fuel" in r["schedule"]) and not t for r, t in zip(o, trips)])
     gain = cf - co
     total = float(gain.sum())
-    levers = {"trip_share_of_gain": float(gain[trips].sum() / total) if total > 0 else 0.0,
-              "settings_share_of_gain": float(gain[~trips].sum() / total) if total > 0 else 0.0,
-              "scenarios_improved": int((gain > 1e-9).sum()), "scenarios_improved_by_trip": int(((gain > 1e-9)
-                                                                                                  & trips).sum())}
+    improved = gain > 1e-9
+
+    def part(sel):
+        return float(gain[sel].sum() / total) if total > 0 else 0.0
+
+    levers = {"trip_share_of_gain": part(trips), "references_share_of_gain": part(refs),
+              "settings_share_of_gain": part(~trips & ~refs), "scenarios_improved": int(improved.sum()),
+              "scenarios_improved_by_trip": int((improved & trips).sum()),
+              "scenarios_improved_by_references": int((improved & refs).sum())}
     return {"format": FORMAT, "schema_version": SCHEMA, "env": env_name, "case": case, "scenarios": set_name,
             "n": len(f), "seed": seed, "search": {**search_opts, "segments_s": list(SEGMENTS),
                                                          "trip_window_s": TRIP_WINDOW},
@@ -332,8 +452,11 @@ def headroom_table(res: dict) -> str:
     lines += ["", f"Headroom (oracle - fixed PSS): secure share {iv(res['headroom_secure_share'], '+.3f')}, "
                   f"stable share {iv(res['headroom_stable_share'], '+.3f')}, cost {iv(res['headroom_cost'], '.1%')} "
                   f"lower. Scenarios improved: {lv['scenarios_improved']} of {res['n']}, "
-                  f"{lv['scenarios_improved_by_trip']} of them by a trip; share of the cost gained by trips "
-                  f"{lv['trip_share_of_gain']:.1%}, by settings alone {lv['settings_share_of_gain']:.1%}."]
+                  f"{lv['scenarios_improved_by_trip']} of them by a trip (or isolation), "
+                  f"{lv.get('scenarios_improved_by_references', 0)} by a fuel or voltage reference without a trip; "
+                  f"share of the cost gained by trips {lv['trip_share_of_gain']:.1%}, by references "
+                  f"{lv.get('references_share_of_gain', 0.0):.1%}, by stabiliser settings alone "
+                  f"{lv['settings_share_of_gain']:.1%}."]
     return "\n".join(lines) + "\n"
 
 

@@ -27,16 +27,20 @@ FORMAT, SCHEMA = "dgenv-time-only", 1
 SEED_CLEAR_S = 0.1                # the seeds' "trip at the clearing" time after the onset, s
 
 
-def shipped_path(case: str) -> Path:
-    return Path(__file__).parent / "data" / f"time_only_{case}.json"
+def shipped_path(env_name: str) -> Path:
+    """The shipped schedule of a task: ``dgenv/data/time_only_<case>.json`` (v0) or
+    ``time_only_<case>_v1.json``."""
+    from .envs import info_for
+
+    info = info_for(env_name)
+    tail = "" if info.version == 0 else f"_v{info.version}"
+    return Path(__file__).parent / "data" / f"time_only_{info.case}{tail}.json"
 
 
 def _mean_costs(ev, scenarios, sched: Schedules) -> np.ndarray:
     total = np.zeros(len(sched))
     for s in scenarios:
-        for lo in range(0, len(sched), ev.batch):
-            part = Schedules(sched.setting[lo:lo + ev.batch], sched.trip[lo:lo + ev.batch])
-            total[lo:lo + len(part)] += [r["cost"] for r in ev.run(s, part)]
+        total += [r["cost"] for r in ev.run_all(s, sched)]
     return total / len(scenarios)
 
 
@@ -52,9 +56,9 @@ def tune(env_name: str, n: int = 48, particles: int = 16, generations: int = 8, 
     case = info_for(env_name).case
     train = list(get_set("train", case))
     scns = train[::max(1, len(train) // n)][:n]
-    ev = Evaluator(case, batch=max(particles, 8))
-    K, A = ev.K, ev.A
-    seeds = seed_schedules(K, A, ev.cfg.initial_setting, SEED_CLEAR_S, ev.cfg.control_interval)
+    ev = Evaluator(env_name, batch=max(particles, 8))
+    space = ev.space
+    seeds = seed_schedules(space, ev.cfg.initial_setting, SEED_CLEAR_S, ev.cfg.control_interval)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -62,20 +66,18 @@ def tune(env_name: str, n: int = 48, particles: int = 16, generations: int = 8, 
         bar = tqdm(total=generations + 1, desc=f"time-only {case}", unit="generation")
     cost = _mean_costs(ev, scns, seeds)
     i = int(np.argmin(cost))
-    best_x, best_c = encode(seeds, K)[i], float(cost[i])
+    best_x, best_c = encode(seeds, space)[i], float(cost[i])
     if bar is not None:
         bar.update(1)
     rng = np.random.default_rng(seed)
-    S = len(SEGMENTS) - 1
-    lo = np.tile(np.r_[np.zeros(S), -1.0], A)
-    hi = np.tile(np.r_[np.full(S, K - 1e-6), 1.0], A)
+    lo, hi = space.bounds()
     if particles > 0 and generations > 0:
         x = lo + rng.random((particles, lo.size)) * (hi - lo)
         x[0] = best_x
         v = np.zeros_like(x)
         pbest, pcost = x.copy(), np.full(particles, np.inf)
         for _ in range(generations):
-            c = _mean_costs(ev, scns, decode(x, K, A, ev.cfg.control_interval))
+            c = _mean_costs(ev, scns, decode(x, space, ev.cfg.control_interval))
             better = c < pcost
             pbest[better], pcost[better] = x[better], c[better]
             j = int(np.argmin(c))
@@ -88,15 +90,17 @@ def tune(env_name: str, n: int = 48, particles: int = 16, generations: int = 8, 
                 bar.update(1)
     if bar is not None:
         bar.close()
-    sched = decode(best_x[None, :], K, A, ev.cfg.control_interval)
-    return {"format": FORMAT, "schema_version": SCHEMA, "env": env_name, "case": case, "agents": list(ev.core.agents),
+    sched = decode(best_x[None, :], space, ev.cfg.control_interval)
+    return {"format": FORMAT, "schema_version": SCHEMA, "env": env_name, "case": case, "version": ev.version,
+            "agents": list(ev.core.agents),
             "tuned_on": "train", "scenarios": [s.id for s in scns], "mean_cost_train": best_c,
             "search": {"particles": particles, "generations": generations, "seed": seed,
                        "segments_s": list(SEGMENTS)}, **sched.row(0)}
 
 
-def load_schedule(path, case: str) -> dict:
-    """A schedule file for ``case``; ``ValueError`` names a missing file, bad format or other case."""
+def load_schedule(path, case: str, version: int = 0) -> dict:
+    """A schedule file for ``case`` and task ``version``; ``ValueError`` names a missing file, a bad
+    format, another case or another task version."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"time-only: no schedule file {str(path)!r} (write one with: dgenv tune-time-only ENV --out FILE)")
@@ -108,6 +112,9 @@ def load_schedule(path, case: str) -> dict:
         raise ValueError(f"time-only: {path} is not a time-only schedule (field 'format')")
     if data.get("case") != case:
         raise ValueError(f"time-only: {path} is for case {data.get('case')!r}, the benchmark runs {case!r}")
+    if int(data.get("version", 0)) != version:
+        raise ValueError(f"time-only: {path} is a schedule of task version v{data.get('version', 0)}, the benchmark "
+                         f"runs v{version}")
     if len(data.get("settings", [])) != len(data.get("agents", [])) or len(data.get("trip_s", [])) != len(
             data.get("agents", [])):
         raise ValueError(f"time-only: {path}: fields 'settings' and 'trip_s' need one entry per agent")
@@ -117,43 +124,55 @@ def load_schedule(path, case: str) -> dict:
 
 
 class TimeOnly:
-    """The benchmark policy of a schedule (discrete mode): at interval start ``t`` it applies the
-    setting of the segment holding ``t - t_onset`` (the case's own before the onset) and trips a
-    DG at its trip time; it never reads the grid."""
+    """The benchmark policy of a schedule (discrete mode, v0 or v1): at interval start ``t`` it
+    applies the levers of the segment holding ``t - t_onset`` (the case's own before the onset)
+    and trips (or isolates) a DG at its trip time; it never reads the grid."""
 
     mode = "discrete"
     env_options = {}
 
     def __init__(self, schedule: dict):
         self.schedule = schedule
-        self.setting = np.array(schedule["settings"], dtype=np.int64)
-        self.trip = np.array([np.inf if t is None else float(t) for t in schedule["trip_s"]])
+        self.sched = Schedules.from_row(schedule)
 
     def start(self, env, infos, index: int) -> None:
         core = env.unwrapped.core
         if list(core.agents) != list(self.schedule["agents"]):
             raise ValueError(f"time-only: the schedule's agents {self.schedule['agents']} are not the env's "
                              f"{list(core.agents)}")
-        if self.setting.max() >= core.K:
-            raise ValueError(f"time-only: the schedule uses setting {int(self.setting.max())}, the env has {core.K}")
-        self.core, self.T, self.K = core, env.unwrapped.cfg.control_interval, core.K
+        if self.sched.setting.max() >= core.K:
+            raise ValueError(f"time-only: the schedule uses setting {int(self.sched.setting.max())}, the env has "
+                             f"{core.K}")
+        self.core, self.T = core, env.unwrapped.cfg.control_interval
+        self.version = getattr(core, "version", 0)
         self.k0 = env.unwrapped.cfg.initial_setting
         scn = infos[env.possible_agents[0]]["scenario"]
         self.t_on = scn.t_disturbance if scn.t_disturbance is not None else 0.0
         self.edges = self.t_on + np.asarray(SEGMENTS)
-        self.trip_step = np.where(np.isfinite(self.trip), np.round((self.t_on + self.trip) / self.T), -1)
+        trip = self.sched.trip[0]
+        self.trip_step = np.where(np.isfinite(trip), np.round((self.t_on + trip) / self.T), -1)
 
     def __call__(self, obs, infos) -> dict:
         step = int(self.core.steps[0])
-        t = step * self.T
-        seg = int(np.searchsorted(self.edges, t + 1e-9, side="right")) - 1
-        out = {}
+        seg = int(np.searchsorted(self.edges, step * self.T + 1e-9, side="right")) - 1
+        s = min(max(seg, 0), len(SEGMENTS) - 2)
+        sc, out = self.sched, {}
         for i, a in enumerate(self.core.agents):
             if a not in obs:
                 continue
-            want = self.k0 if seg < 0 else int(self.setting[i, min(seg, len(SEGMENTS) - 2)])
-            act = self.K + 1 if self.trip_step[i] == step else (want + 1 if want != self.core.setting[0, i] else 0)
-            out[a] = act if infos[a]["action_mask"][act] else 0
+            want = self.k0 if seg < 0 else int(sc.setting[0, i, s])
+            pss = want + 1 if want != self.core.setting[0, i] else 0
+            trip = self.trip_step[i] == step
+            mask = infos[a]["action_mask"]
+            if self.version == 0:
+                act = self.core.K + 1 if trip else pss
+                out[a] = act if mask[act] else 0
+                continue
+            fuel = 1 + (0 if seg < 0 else int(sc.fuel[0, i, s]))
+            vref = 1 + (0 if seg < 0 else int(sc.vref[0, i, s]))
+            brk = (3 if sc.iso[0, i] else 1) if trip else 0
+            act = [pss, fuel, vref, brk]
+            out[a] = np.array([x if m[x] else 0 for x, m in zip(act, mask)], dtype=np.int64)
         return out
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from dgenv.benchmark import run_benchmark, run_policy_episode, Constant
 from dgenv.envs import make_parallel
-from dgenv.headroom import SEGMENTS, decode, encode, run_headroom, seed_schedules
+from dgenv.headroom import SEGMENTS, Space, decode, encode, run_headroom, seed_schedules
 from dgenv.scenarios import get_set
 
 ENV = "ieee37_3mt_v0"
@@ -20,14 +20,20 @@ def head(tmp_path_factory):
     return run_headroom(ENV, "test", out, n=N, particles=6, generations=1, seed=0, progress=False), out
 
 
-def test_encoding_round_trip():
-    s = seed_schedules(5, 3, 1, 0.1, 0.02)
-    back = decode(encode(s, 5), 5, 3, 0.02)
-    assert np.array_equal(back.setting, s.setting)
+@pytest.mark.parametrize("space", [Space(5, 3), Space(4, 2, 5, 4, True)])
+def test_encoding_round_trip(space):
+    s = seed_schedules(space, 1, 0.1, 0.02)
+    back = decode(encode(s, space), space, 0.02)
+    for field in ("setting", "fuel", "vref", "iso"):
+        assert np.array_equal(getattr(back, field), getattr(s, field)), field
     assert np.array_equal(np.isfinite(back.trip), np.isfinite(s.trip))
     fin = np.isfinite(s.trip)
-    assert np.allclose(back.trip[fin], np.maximum(s.trip[fin], 0.02 * np.round(1e-3 / 0.02)), atol=0.02)
-    assert s.setting.shape == (len(s), 3, len(SEGMENTS) - 1)
+    assert np.allclose(back.trip[fin], s.trip[fin], atol=0.02 + 1e-9)
+    assert s.setting.shape == (len(s), space.A, len(SEGMENTS) - 1)
+    # fixed PSS first; every non-empty set of DGs tripped at every grid time
+    assert (s.setting[0] == 1).all() and not np.isfinite(s.trip[0]).any()
+    tripping = {tuple(np.isfinite(t)) for t in s.trip}
+    assert len(tripping) == 2 ** space.A
 
 
 def test_files_and_fields(head):
@@ -100,9 +106,10 @@ def test_time_only_policy_replays_the_searched_schedule():
     S = len(SEGMENTS) - 1
     setting = np.array([[[1, 4, 4, 2, 2, 0], [1] * S, [3] * S]])
     trip = np.array([[np.inf, 0.04, np.inf]])
-    ev = Evaluator("ieee37_3mt", batch=2)
+    ev = Evaluator("ieee37_3mt_v0", batch=2)
     row = ev.run(scn, Schedules(setting, trip))[0]
     sched = {"agents": ["MT1", "MT2", "MT3"], **Schedules(setting, trip).row(0)}
+    assert Schedules.from_row(sched).row(0) == Schedules(setting, trip).row(0)
     env = make_parallel("ieee37_3mt", scenarios=[scn], agent_death=False)
     got = run_policy_episode(env, TimeOnly(sched), scn)
     assert got["trips"] == row["trips"] == 1
@@ -124,3 +131,28 @@ def test_time_only_schedule_file_checks(tmp_path):
                                "settings": [[1] * 6], "trip_s": [None, None]}))
     with pytest.raises(ValueError, match="one entry per agent"):
         load_schedule(bad, "aens")
+    with pytest.raises(ValueError, match="task version"):
+        load_schedule(bad, "aens", version=1)
+
+
+def test_v1_oracle_and_levers_in_the_benchmark(tmp_path):
+    """On a v1 task the search drives the fuel, voltage and breaker levers; the time-only
+    policy replays a v1 schedule with a runback and a voltage offset exactly as the search ran it."""
+    from dgenv.headroom import Evaluator, Schedules
+    from dgenv.time_only import TimeOnly
+
+    res = run_headroom("ieee37_3mt_v1", "test", tmp_path, n=2, particles=4, generations=1, progress=False)
+    assert res["policies"]["oracle"]["cost_mean"]["value"] <= res["policies"]["fixed-pss"]["cost_mean"]["value"]
+    assert "references_share_of_gain" in res["levers"]
+    scn = list(get_set("train", "ieee37_3mt"))[3]
+    S = len(SEGMENTS) - 1
+    sched = Schedules(np.full((1, 3, S), 1), np.array([[np.inf, np.inf, 0.3]]),
+                      np.full((1, 3, S), 4), np.full((1, 3, S), 3))
+    ev = Evaluator("ieee37_3mt_v1", batch=1)
+    row = ev.run(scn, sched)[0]
+    env = make_parallel("ieee37_3mt_v1", scenarios=[scn])
+    got = run_policy_episode(env, TimeOnly({"agents": ["MT1", "MT2", "MT3"], **sched.row(0)}), scn)
+    assert got["trips"] == row["trips"] == 1
+    assert got["cost"] == pytest.approx(row["cost"], rel=1e-9, abs=1e-12)
+    fixed = run_policy_episode(env, Constant(0), scn)
+    assert fixed["cost"] != pytest.approx(got["cost"])          # the levers changed the episode
