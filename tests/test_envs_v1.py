@@ -223,3 +223,33 @@ def test_vectorised_trip_rule_equals_the_cost_module():
     got = trip_permitted_many(v, held, f, fn)
     want = np.array([[trip_permitted(v[i, a], held[i, a], f[i, a], fn[a]) for a in range(A)] for i in range(n)])
     assert got.tolist() == want.tolist() and 0 < want.mean() < 1
+
+
+def test_compiled_interval_charges_equal_the_cost_module():
+    from dgenv.envs import _fast_v1
+    from dgenv.envs.cost import KWH_PER_MWS, RIDE_THROUGH_V, j_cost_kwh, update_held
+    from dgenv.score import case_weights
+
+    rng = np.random.default_rng(1)
+    n, A, W, new = 6, 3, 5, 2
+    w = case_weights("ieee37_3mt", 5.0)
+    win = np.ones((n, A, 4, W))
+    win[:, :, 0, :] = rng.choice([0.3, 0.6, 0.8, 1.0, 1.15], size=(n, A, W))
+    held = rng.choice([0.0, 0.5, 3.0], size=(n, A, len(RIDE_THROUGH_V)))
+    conn = rng.random((n, A)) > 0.3
+    j = rng.random((n, A)) * 1e-3
+    p0 = rng.random((n, A)) * 0.2
+    expect = held.copy()
+    for r in range(W - new, W):
+        update_held(expect, win[:, :, 0, r], 0.02)
+    expect[~conn] = 0.0
+    z = lambda *s: np.zeros(s)
+    own, team, ens, js, cs, jc = z(n, A), z(n), z(n), z(n), z(n), z(n, A)
+    idx = np.arange(n)
+    _fast_v1.charge_interval(idx, np.full(n, 0.5), j, p0, w.w_j, w.w_gen * w.rt_trip_s * KWH_PER_MWS, w.w_ens,
+                             KWH_PER_MWS, 0.02, win, new, 0.02, np.array([r[0] for r in RIDE_THROUGH_V]),
+                             np.array([r[1] == "below" for r in RIDE_THROUGH_V]), conn, held, jc, own, team, ens,
+                             js, cs)
+    assert held == pytest.approx(expect) and jc == pytest.approx(j_cost_kwh(j, p0, w))
+    assert (jc < w.w_j * j).any() and own == pytest.approx(jc)         # some capped; increments from zero
+    assert team == pytest.approx(w.w_ens * 0.5 * 0.02 / 3.6 * np.ones(n))

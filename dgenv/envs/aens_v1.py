@@ -15,7 +15,8 @@ Discrete mode (default): ``MultiDiscrete([K + 1, 6, 5, 4])`` per agent, ``[pss, 
 
 - ``pss``: 0 keep, ``k`` = 1..K apply setting ``k - 1``; K = 8: PSS off, the case's PSS, 6 distinct GPSO designs of each generator in ``controller_db_aens.json``;
 - ``fuel``: 0 hold, 1 the pre-fault power reference, 2-4 run back to 75 / 50 / 25 % of it,
-  5 the floor; the reference moves at most at the turbine's rate (``dgenv.envs.levers``);
+  5 the floor; the reference moves at most at the turbine's rate (``dgenv.envs.levers``; on a
+  microturbine the load-following PI's fuel ceiling ``LFPI.umax`` follows it);
 - ``vref``: 0 hold, 1-4 the voltage reference at +0, +0.05, +0.10, +0.15 pu over the case's;
 - ``breaker``: 0 keep, 1 disconnect, 2 reconnect (IEEE 1547-2018 synchro-check), 3 isolate; ``isolate`` on by default (discrete mode): breaker choice 3 disconnects the generator and opens the bus-tie.
 
@@ -35,8 +36,8 @@ force, -1 at +0, +1 at +0.15 pu): ``Box(-10, 10, (4 W + 2 + K + 2,))`` (``32`` b
 
 Minus the increment of the episode cost of ``dgenv.envs.cost`` over the interval /
 ``reward_scale`` (default 0.2 kWh per unit): each agent pays its own DG's lost
-generation (to the horizon, refunded on reconnection), its J_LCA increment x w_j and its
-ride-through trip charge, plus the team's load not served and a failure's losses (every DG
+generation (to the horizon, refunded on reconnection), the increment of its J term
+``min(w_j J_LCA, w_gen P0 H)`` and its ride-through trip charge, plus the team's load not served and a failure's losses (every DG
 still connected and the blackout's load, to the horizon) (``dgenv.envs.cost_reward``).
 
 ## Starting state
