@@ -646,6 +646,12 @@ def load_headroom(path, scenario_ids) -> dict:
     if missing:
         raise ValueError(f"headroom: {path} has no oracle result for {len(missing)} benchmark scenarios "
                          f"(first: {missing[0]})")
+    if any("family" not in r for r in rows.values()):
+        from .scenario_sets import find_scenario
+        from .scenario_sets.sampling import family_key
+
+        for sid, r in rows.items():
+            r.setdefault("family", family_key(find_scenario(sid)))
     return rows
 
 

@@ -479,6 +479,21 @@ def write_outputs(res: dict, out: Path) -> dict:
             "headroom.png": str(out / "headroom.png")}
 
 
+def ship(res: dict, path: Path = None) -> Path:
+    """Write the shipped copy of a headroom result (``shipped_path``): its summaries and the
+    oracle's episode rows only (the benchmark needs no more; the family key is recomputed from the
+    scenario when it is read)."""
+    from .atomic import write_text_atomic
+
+    path = Path(path) if path is not None else shipped_path(res["env"], res["scenarios"])
+    keep = {k: v for k, v in res.items() if k != "episodes"}
+    keep["episodes"] = [{k: v for k, v in r.items() if k != "family"} for r in res["episodes"]
+                        if r["policy"] == "oracle"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(path, json.dumps(keep, separators=(",", ":"), default=_json_default) + "\n")
+    return path
+
+
 def _json_default(x):
     if isinstance(x, (np.integer,)):
         return int(x)
@@ -526,6 +541,9 @@ def add_cli(sub) -> None:
     p.add_argument("--generations", type=int, default=6, help="swarm generations per scenario (default 6)")
     p.add_argument("--seed", type=int, default=0, help="seed of the swarm and the bootstrap")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--ship", action="store_true",
+                   help="also write the shipped copy dgenv/data/headroom/<env>__<set>.json (summaries and the "
+                        "oracle's rows), which dgenv benchmark uses by default")
     p.set_defaults(func=cmd_headroom)
 
 
@@ -534,4 +552,8 @@ def cmd_headroom(args) -> int:
                        not args.quiet)
     print(headroom_table(res), end="")
     print(f"wrote {Path(args.out) / 'headroom.json'}")
+    if args.ship:
+        if args.n is not None:
+            raise ValueError("ship: only a whole set is shipped (drop --n)")
+        print(f"wrote {ship(res)}")
     return 0
