@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from pettingzoo.test import api_test, parallel_api_test
 
-import dgenv.envs
 from dgenv.envs import aens_v1, ieee37_2mt_v1, ieee37_3mt_v1, ieee37_mt_sofc_v1
 from dgenv.envs.cost import episode_cost
 from dgenv.envs.levers import N_FUEL, N_VREF
@@ -210,9 +209,9 @@ def test_vector_reward_is_the_joint_cost_reward():
     assert total == pytest.approx([joint, joint], rel=1e-9)
 
 
-def test_vectorised_trip_rule_equals_the_cost_module():
-    from dgenv.envs.cost import RIDE_THROUGH_V, trip_permitted
-    from dgenv.envs.cost_reward import trip_permitted_many
+def test_compiled_trip_rule_equals_the_cost_module():
+    from dgenv.envs import _fast_v1
+    from dgenv.envs.cost import F_RIDE_THROUGH_HZ, RIDE_THROUGH_V, V_CEASE, trip_permitted
 
     rng = np.random.default_rng(0)
     n, A = 400, 2
@@ -220,9 +219,16 @@ def test_vectorised_trip_rule_equals_the_cost_module():
     held = rng.choice([0.0, 0.5, 1.0, 10.0, 12.0, 20.0], size=(n, A, len(RIDE_THROUGH_V)))
     fn = np.array([60.0, 50.0])
     f = fn * rng.choice([0.94, 0.96, 1.0, 1.02, 1.04], size=(n, A))
-    got = trip_permitted_many(v, held, f, fn)
+    disc = np.ones((n, A), dtype=bool)
+    own, e_gen, rt = np.zeros((n, A)), np.zeros(n), np.zeros(n)
+    p0 = np.full((n, A), 0.36)
+    _fast_v1.switching_charges(np.arange(n), disc, ~disc, np.zeros(n), v, f, fn, held, p0, 5.0, 1 / 3.6, 1.0, 5.0,
+                               V_CEASE, np.array(F_RIDE_THROUGH_HZ), np.array([r[2] for r in RIDE_THROUGH_V]),
+                               own, e_gen, rt)
+    charged = own > 0.36 * 5.0 / 3.6 + 1e-12                      # the generation, plus a trip charge
     want = np.array([[trip_permitted(v[i, a], held[i, a], f[i, a], fn[a]) for a in range(A)] for i in range(n)])
-    assert got.tolist() == want.tolist() and 0 < want.mean() < 1
+    assert charged.tolist() == (~want).tolist() and 0 < want.mean() < 1
+    assert e_gen == pytest.approx(np.full(n, 2 * 0.36 * 5.0 / 3.6))
 
 
 def test_compiled_interval_charges_equal_the_cost_module():
@@ -253,3 +259,15 @@ def test_compiled_interval_charges_equal_the_cost_module():
     assert held == pytest.approx(expect) and jc == pytest.approx(j_cost_kwh(j, p0, w))
     assert (jc < w.w_j * j).any() and own == pytest.approx(jc)         # some capped; increments from zero
     assert team == pytest.approx(w.w_ens * 0.5 * 0.02 / 3.6 * np.ones(n))
+
+
+@pytest.mark.parametrize("policy, mode", [("keep", "discrete"), ("random", "discrete"), ("setting:2", "discrete"),
+                                          ("keep", "continuous")])
+def test_play_records_a_v1_episode(tmp_path, policy, mode):
+    from dgenv.envs.play import play
+
+    out = tmp_path / "ep.gif"
+    r = play("aens_v1", policy, scenario=2, out=str(out), every=5, action_mode=mode, horizon=0.2)
+    assert out.exists() and r["steps"] >= 1 and set(r["returns"]) == {"G_P", "G_S"}
+    if policy != "random":
+        assert r["verdict"] == "stable" and all(-1 < v <= 0 for v in r["returns"].values())

@@ -222,3 +222,34 @@ def charge_interval(idx, dead_mw, j_lca, p0, w_j, cap_kwh_per_mw, w_ens, kwh_per
                     held[b, a, j] = 0.0
         j_sum[b] = js
         j_cost_sum[b] = cs
+
+
+@_jit
+def switching_charges(idx, disc, reco, t, v_pu, f_hz, fn, held, p0, horizon, kwh_per_mws, w_gen, rt_s, v_cease,
+                      f_band, t_min, step_own, e_gen, rt_kwh):
+    """The breaker charges of slots ``idx`` ordered at ``t[b]`` s (``dgenv.envs.cost_reward``), in
+    place: ``+-w_gen * P0 * (H - t)`` for a disconnection / reconnection, and ``w_gen * P0 *
+    rt_s`` for a disconnection the ride-through rule does not permit
+    (``dgenv.envs.cost.trip_permitted``: permitted when the voltage is not finite or above
+    ``v_cease``, the frequency outside ``f_band * fn / 60``, or a timer ``held[b, a, j]`` has
+    reached ``t_min[j]``)."""
+    for i in range(idx.shape[0]):
+        b = idx[i]
+        left = max(horizon - t[b], 0.0)
+        for a in range(disc.shape[1]):
+            if not (disc[b, a] or reco[b, a]):
+                continue
+            sign = 1.0 if disc[b, a] else -1.0
+            kwh = sign * p0[b, a] * left * kwh_per_mws
+            step_own[b, a] += w_gen * kwh
+            e_gen[b] += kwh
+            if not disc[b, a]:
+                continue
+            v, f, scale = v_pu[b, a], f_hz[b, a], fn[a] / 60.0
+            ok = not math.isfinite(v) or v > v_cease or not (f_band[0] * scale <= f <= f_band[1] * scale)
+            for j in range(t_min.shape[0]):
+                ok = ok or held[b, a, j] >= t_min[j] - 1e-9
+            if not ok:
+                rt = p0[b, a] * rt_s * kwh_per_mws
+                step_own[b, a] += w_gen * rt
+                rt_kwh[b] += rt

@@ -13,8 +13,8 @@ each agent's own DG and terms of the team, and each interval's increment is char
   inside the ride-through region (:func:`dgenv.envs.cost.trip_permitted` false, IEEE 1547-2018
   Category III, judged on the last voltage and frequency samples before the order and the
   timers of :func:`dgenv.envs.cost.update_held`, which restart while the DG is disconnected;
-  the J cap, the timers and the trip rule are evaluated over the batch by compiled or
-  vectorised equivalents of the cost module's functions, tested equal to them).
+  the J cap, the timers and the trip rule are evaluated over the batch by compiled
+  equivalents of the cost module's functions (:mod:`dgenv.envs._fast_v1`), tested equal to them).
 - **team**, charged to every agent: ``w_ens * P_dead * T`` (the load of islands without a source,
   :func:`dgenv.envs.cost.dead_load_mw`, in the switching state at the interval's end), and
   when the episode ends at ``t_e < H``: after a failure ``w_gen * sum P0_i (H - t_e)`` over the
@@ -35,8 +35,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _fast_v1
-from .cost import F_RIDE_THROUGH_HZ, KWH_PER_MWS, RIDE_THROUGH_V, V_CEASE, blackout_load_mw, dead_load_mw, \
-    j_cost_kwh
+from .cost import F_RIDE_THROUGH_HZ, KWH_PER_MWS, RIDE_THROUGH_V, V_CEASE, blackout_load_mw, dead_load_mw
 
 #: default kWh-equivalent per reward unit (a typical episode return of 1-10 in magnitude)
 REWARD_SCALE = {"ieee37_2mt": 0.05, "ieee37_3mt": 0.05, "ieee37_mt_sofc": 0.05, "aens": 0.2}
@@ -66,19 +65,6 @@ def remaining_load_mws(entry, b: int, left: float, load_mw) -> float:
     return total + load_mw(sys_, cond) * max(t_end - t, 0.0)
 
 
-def trip_permitted_many(v_pu, held, f_hz, f_nominal_hz) -> np.ndarray:
-    """:func:`dgenv.envs.cost.trip_permitted` over arrays: ``v_pu``, ``f_hz`` ``(..., A)``,
-    ``held`` ``(..., A, len(RIDE_THROUGH_V))``, ``f_nominal_hz`` ``(A,)``; bool ``(..., A)``."""
-    v = np.asarray(v_pu, dtype=float)
-    scale = np.asarray(f_nominal_hz, dtype=float) / 60.0
-    f = np.asarray(f_hz, dtype=float)
-    t_min = np.array([r[2] for r in RIDE_THROUGH_V])
-    out = ~np.isfinite(v) | (v > V_CEASE)
-    out |= ~((F_RIDE_THROUGH_HZ[0] * scale <= f) & (f <= F_RIDE_THROUGH_HZ[1] * scale))
-    out |= (np.asarray(held) >= t_min - 1e-9).any(axis=-1)
-    return out
-
-
 class CostLedger:
     """The episode-cost terms of ``n`` slots of ``A`` agents, and each interval's charges.
 
@@ -105,6 +91,8 @@ class CostLedger:
         self._memo = {}
         self._limits = np.array([r[0] for r in RIDE_THROUGH_V])
         self._below = np.array([r[1] == "below" for r in RIDE_THROUGH_V])
+        self._t_min = np.array([r[2] for r in RIDE_THROUGH_V])
+        self._f_band = np.array(F_RIDE_THROUGH_HZ, dtype=float)
 
     def reset(self, idx, p0_mw) -> None:
         """Episode starts in slots ``idx`` with DG powers ``p0_mw`` (``(len(idx), A)``, MW)."""
@@ -120,21 +108,16 @@ class CostLedger:
     def switching(self, idx, disc, reco, t, v_pu, f_hz) -> None:
         """Charges of the breaker actions ordered at ``t`` (``(n,)`` s, the interval's start):
         ``disc``, ``reco`` ``(n, A)`` bool; ``v_pu``, ``f_hz`` ``(n, A)`` the DGs' last terminal
-        voltage and frequency samples. Starts this interval's charges."""
+        voltage and frequency samples. Starts this interval's charges (compiled,
+        :func:`dgenv.envs._fast_v1.switching_charges`)."""
         self.step_own[idx] = 0.0
         self.step_team[idx] = 0.0
-        if not (disc[idx].any() or reco[idx].any()):
+        if not (disc.any() or reco.any()):
             return
         w = self.weights
-        sign = disc[idx].astype(float) - reco[idx]
-        kwh = sign * self.p0[idx] * np.maximum(self.horizon - t[idx], 0.0)[:, None] * KWH_PER_MWS
-        self.step_own[idx] += w.w_gen * kwh
-        self.terms["e_gen_kwh"][idx] += kwh.sum(axis=1)
-        bad = disc[idx] & ~trip_permitted_many(v_pu[idx], self.held[idx], f_hz[idx], self.fn)
-        if bad.any():
-            rt = np.where(bad, self.p0[idx] * w.rt_trip_s * KWH_PER_MWS, 0.0)
-            self.step_own[idx] += w.w_gen * rt
-            self.terms["rt_trip_kwh"][idx] += rt.sum(axis=1)
+        _fast_v1.switching_charges(idx, disc, reco, t, v_pu, f_hz, self.fn, self.held, self.p0, self.horizon,
+                                   KWH_PER_MWS, w.w_gen, w.rt_trip_s, V_CEASE, self._f_band, self._t_min,
+                                   self.step_own, self.terms["e_gen_kwh"], self.terms["rt_trip_kwh"])
 
     def dead_mw(self, entry, bs) -> np.ndarray:
         """Load (MW) of islands without a source in the present network state of slots ``bs``

@@ -1,7 +1,7 @@
 """``dgenv play ENV --policy NAME --scenario ID --out FILE.gif``: record one episode as a GIF.
 
-``ENV`` names an environment by case (``ieee37_3mt``), PettingZoo module (``ieee37_3mt_v0``) or
-Gymnasium id (``dgenv/IEEE37-3MT-v0``). Policies:
+``ENV`` names an environment by case (``ieee37_3mt``), PettingZoo module (``ieee37_3mt_v0``,
+``ieee37_3mt_v1``) or Gymnasium id (``dgenv/IEEE37-3MT-v0``). Policies:
 
 - ``keep``: every agent keeps its setting (action 0; in continuous mode the parameters in force
   and a closed breaker);
@@ -24,22 +24,30 @@ import tempfile
 import numpy as np
 
 
+def _keep(core, i: int):
+    """Agent ``i``'s keep action: v0 0 (or its parameters in force and a closed breaker); v1
+    ``[0, 0, 0, 0]`` (or its parameters, the pre-fault power reference, +0 pu, no breaker change)."""
+    v1 = getattr(core, "version", 0) == 1
+    if core.discrete:
+        return np.zeros(4, dtype=np.int64) if v1 else 0
+    tail = [1.0, -1.0, 0.0] if v1 else [0.0]
+    return np.append(core.params[0, i, :int(core.P[i])], tail)
+
+
 def _policy(name: str, env, seed: int):
     core = env.core
+    v1 = getattr(core, "version", 0) == 1
+    index = {a: i for i, a in enumerate(env.possible_agents)}
     if name == "keep":
-        def act(obs, infos):
-            if core.discrete:
-                return {a: 0 for a in env.agents}
-            index = {a: i for i, a in enumerate(env.possible_agents)}
-            return {a: np.append(core.params[0, index[a], :int(core.P[index[a]])], 0.0) for a in env.agents}
-        return act
+        return lambda obs, infos: {a: _keep(core, index[a]) for a in env.agents}
     if name == "random":
         for i, a in enumerate(env.possible_agents):
             env.action_space(a).seed(seed + i)
 
         def act(obs, infos):
             if core.discrete:
-                return {a: int(env.action_space(a).sample(infos[a]["action_mask"])) for a in env.agents}
+                pick = (lambda x: x) if v1 else int
+                return {a: pick(env.action_space(a).sample(infos[a]["action_mask"])) for a in env.agents}
             return {a: env.action_space(a).sample() for a in env.agents}
         return act
     if name.startswith("setting:"):
@@ -55,6 +63,8 @@ def _policy(name: str, env, seed: int):
 
         def act(obs, infos):
             first, state["first"] = state["first"], False
+            if v1:
+                return {a: np.array([k + 1 if first else 0, 0, 0, 0]) for a in env.agents}
             return {a: (k + 1 if first else 0) for a in env.agents}
         return act
     if ":" in name:
