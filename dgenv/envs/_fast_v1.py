@@ -253,3 +253,19 @@ def switching_charges(idx, disc, reco, t, v_pu, f_hz, fn, held, p0, horizon, kwh
                 rt = p0[b, a] * rt_s * kwh_per_mws
                 step_own[b, a] += w_gen * rt
                 rt_kwh[b] += rt
+
+
+@_jit
+def close_rewards(idx, step_own, step_team, own, team, scale, rewards, joint):
+    """Add the interval's charges of slots ``idx`` to the running totals and write the rewards:
+    ``rewards[b, a] = -(step_own[b, a] + step_team[b]) / scale``, ``joint[b] = -(sum_a
+    step_own[b, a] + step_team[b]) / scale``."""
+    for i in range(idx.shape[0]):
+        b = idx[i]
+        s = step_team[b]
+        team[b] += s
+        for a in range(step_own.shape[1]):
+            own[b, a] += step_own[b, a]
+            rewards[b, a] = -(step_own[b, a] + step_team[b]) / scale
+            s += step_own[b, a]
+        joint[b] = -s / scale

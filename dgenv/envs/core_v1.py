@@ -192,11 +192,9 @@ class EpisodeCoreV1(EpisodeCore):
                 bs = ended[early]
                 failed = np.array([self.verdict[b] in FAILURES for b in bs.tolist()])
                 led.charge_end([self.entry[b] for b in bs.tolist()], bs, left[early], failed, self.connected[bs])
-        led.close_interval(idx)
-        scale = self.reward_scale
-        res.rewards[idx] = -(led.step_own[idx] + led.step_team[idx, None]) / scale
         joint = np.zeros(self.n)
-        joint[idx] = -(led.step_own[idx].sum(axis=1) + led.step_team[idx]) / scale
+        _fast_v1.close_rewards(idx, led.step_own, led.step_team, led.own, led.team, self.reward_scale, res.rewards,
+                               joint)
         res.joint = joint
         return res
 

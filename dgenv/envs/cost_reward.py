@@ -181,8 +181,3 @@ class CostLedger:
         if mw is None:
             mw = self._memo[key] = dead_load_mw(system, cond)
         return mw
-
-    def close_interval(self, idx) -> None:
-        """Add the interval's charges of slots ``idx`` to the running totals."""
-        self.own[idx] += self.step_own[idx]
-        self.team[idx] += self.step_team[idx]
