@@ -271,3 +271,14 @@ def test_play_records_a_v1_episode(tmp_path, policy, mode):
     assert out.exists() and r["steps"] >= 1 and set(r["returns"]) == {"G_P", "G_S"}
     if policy != "random":
         assert r["verdict"] == "stable" and all(-1 < v <= 0 for v in r["returns"].values())
+
+
+def test_centralised_masks_are_flat_in_both_versions():
+    for gid, width in (("dgenv/IEEE37-3MT-v0", 3 * 7), ("dgenv/IEEE37-3MT-v1", 3 * (6 + 6 + 5 + 3))):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)      # gymnasium: "v0 is out of date"
+            env = gym.make(gid).unwrapped
+        _, info = env.reset(seed=0)
+        assert env.action_masks().shape == (width,) and info["action_mask"].shape == (width,)
+        _, _, _, _, info = env.step(env.action_space.sample())
+        assert info["action_mask"].shape == (width,) and info["action_mask"].dtype == np.int8

@@ -145,7 +145,7 @@ class CentralisedEnv(gym.Env):
         ``action_masks()`` convention of sb3-contrib's MaskablePPO). Discrete mode only."""
         if not self.core.discrete:
             raise ValueError("action_masks: only the discrete action mode has masks")
-        return self.core.flat_masks()[0].astype(bool)
+        return self.core.flat_masks()[0].reshape(-1).astype(bool)
 
     def render(self):
         return self.par.render()
