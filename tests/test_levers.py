@@ -137,3 +137,16 @@ def test_v0_is_untouched_by_the_v1_options():
     assert not env.cfg.allow_reconnect and env.cfg.agent_death
     with pytest.raises(TypeError, match="reward_scale"):
         ieee37_3mt_v0.parallel_env(reward_scale=1.0)
+
+
+def test_ship_runback_moves_the_governor_reference_and_the_other_generator_picks_up():
+    quiet = Scenario("quiet", "aens", ())
+    env = aens_v1.parallel_env(horizon=2.0)
+    rec = _run(env, quiet, lambda k, a: np.array([0, 5 if (k == 0 and a == "G_P") else 0, 0, 0]),
+               lambda c, s: (s.gov[0, 0, L.G_RW_FD0], c.win[0, :, 2, -1].copy()))
+    fd0, pe = np.array([r[0] for r in rec]), np.array([r[1] for r in rec])
+    core = env.core
+    assert core.specs[0].fuel_model == "RGOV" and core.floor[0, 0] == 0.0
+    assert fd0[0] < core.ref0[0, 0] and fd0[-1] == 0.0                # ramped to ROWEN's no-load fuel
+    assert pe[-1, 0] < 0.6 * pe[0, 0] and pe[-1, 1] > 1.15 * pe[0, 1]   # G_P unloads, G_S takes the load
+    assert env.core.verdict[0] == "stable"
