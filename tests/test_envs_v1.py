@@ -282,3 +282,21 @@ def test_centralised_masks_are_flat_in_both_versions():
         assert env.action_masks().shape == (width,) and info["action_mask"].shape == (width,)
         _, _, _, _, info = env.step(env.action_space.sample())
         assert info["action_mask"].shape == (width,) and info["action_mask"].dtype == np.int8
+
+
+def test_core_step_takes_the_documented_arrays_and_rejects_others():
+    from dgenv.envs.core_v1 import EpisodeCoreV1
+    from dgenv.envs.v1 import make_config_v1
+
+    cfg, scale = make_config_v1("ieee37_2mt", None, {})
+    core = EpisodeCoreV1(cfg, 3, scale)
+    core.reset_slots([0, 1, 2], [cfg.scenarios[0]] * 3)
+    act = np.zeros((3, 2, 4), dtype=np.int64)
+    act[1, 0] = [3, 5, 4, 0]                                        # slot 1, MT1: setting 2, floor, +0.15 pu
+    res = core.step(np.arange(3), act)
+    assert core.setting[1].tolist() == [2, 1] and core.fuel_target[1, 0] == core.floor[1, 0]
+    assert core.vref_offset[1].tolist() == [0.15, 0.0] and res.joint.shape == (3,)
+    with pytest.raises(ValueError, match="shape"):
+        core.step(np.arange(3), np.zeros((3, 2), dtype=np.int64))
+    with pytest.raises(ValueError, match="nvec"):
+        core.step(np.arange(3), np.full((3, 2, 4), 9, dtype=np.int64))

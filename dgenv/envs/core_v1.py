@@ -27,8 +27,8 @@ import numpy as np
 from ..sim import layout as L
 from ..sim.engine import ST_OK
 from . import _fast, _fast_v1
-from .core import (BREAKER_CLOSE, BREAKER_OPEN, SYNC_DF_HZ, SYNC_DPHI_DEG, SYNC_DV_PU, VERDICT_COLLAPSE,
-                   VERDICT_DIVERGED, VERDICT_FREQ, VERDICT_LOS, EpisodeCore)
+from .core import (SYNC_DF_HZ, SYNC_DPHI_DEG, SYNC_DV_PU, VERDICT_COLLAPSE, VERDICT_DIVERGED, VERDICT_FREQ,
+                   VERDICT_LOS, EpisodeCore)
 from .cost_reward import CostLedger
 from .levers import (FD_MARGIN, FUEL_LEVELS, N_FUEL, N_VREF, VREF_MAX, VREF_OFFSETS, fuel_cap_rows, lever_specs,
                      reference_rows)
@@ -39,8 +39,7 @@ FAILURES = (VERDICT_LOS, VERDICT_COLLAPSE, VERDICT_DIVERGED, VERDICT_FREQ)
 _FAMILY = {"gov": _fast_v1.FAM_GOV, "exc": _fast_v1.FAM_EXC, "mach": _fast_v1.FAM_MACH}
 _EMF_COLS = np.array([L.M_GD1, L.M_GQ1, L.X_DELTA, L.X_E1Q, L.X_E1D, L.X_E2D, L.X_E2Q], dtype=np.int64)
 _SYNC_LIMITS = np.array([SYNC_DF_HZ, SYNC_DV_PU, SYNC_DPHI_DEG])
-BRK_KEEP, BRK_OPEN, BRK_CLOSE, BRK_ISOLATE = 0, 1, 2, 3
-COMPONENTS = ("pss", "fuel", "vref", "breaker")
+COMPONENTS = ("pss", "fuel", "vref", "breaker")        # the discrete action's components, in order
 
 
 class V1Spec(ObservationSpec):
@@ -135,11 +134,18 @@ class EpisodeCoreV1(EpisodeCore):
         Returns ``(invalid, disconnect, reconnect, setting k or -1)``, each ``(N, A)``, as v0.
         """
         n, A = self.n, self.A
+        act = np.asarray(act)
+        if act.shape != (n, A, 4) or not np.issubdtype(act.dtype, np.integer):
+            raise ValueError(f"actions: expected integers of shape ({n}, {A}, 4) [pss, fuel, vref, breaker], got "
+                             f"{act.dtype} array of shape {act.shape}")
+        rows = act[idx]
+        if (rows < 0).any() or (rows >= self.nvec).any():
+            raise ValueError(f"actions: component values must lie in 0..nvec - 1, nvec = {self.nvec.tolist()}")
         invalid = np.zeros((n, A), dtype=bool)
         disc = np.zeros((n, A), dtype=bool)
         reco = np.zeros((n, A), dtype=bool)
         k = np.full((n, A), -1, dtype=np.int64)
-        _fast_v1.decode(idx, np.asarray(act, dtype=np.int64), self.mask_v1, self._offs, self.alive, self._brk_code,
+        _fast_v1.decode(idx, act.astype(np.int64, copy=False), self.mask_v1, self._offs, self.alive, self._brk_code,
                         self._levels, self._offsets, self.ref0, self.floor, self.setting, invalid, disc, reco, k,
                         self.isolating, self.iso_action, self.fuel_target, self.vref_offset)
         self._before_switching(idx, disc, reco)
@@ -150,6 +156,10 @@ class EpisodeCoreV1(EpisodeCore):
 
         Returns ``(invalid, disconnect, reconnect)`` as v0."""
         P = self.Pmax
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n, self.A, P + 3):
+            raise ValueError(f"actions: expected shape ({self.n}, {self.A}, {P + 3}) [parameters, fuel, vref, "
+                             f"breaker], got {x.shape}")
         x0 = self._x0
         x0[:, :, :P] = x[:, :, :P]
         x0[:, :, P] = x[:, :, P + 2]
@@ -282,4 +292,4 @@ def is_finite_scale(value) -> float:
     return float(value)
 
 
-__all__ = ["BREAKER_CLOSE", "BREAKER_OPEN", "COMPONENTS", "EpisodeCoreV1", "V1Spec", "is_finite_scale"]
+__all__ = ["COMPONENTS", "EpisodeCoreV1", "V1Spec", "is_finite_scale"]
