@@ -155,7 +155,8 @@ def _episode(env, scenario, act_for, tracker=None):
     ("aens", Scenario("s", "aens", (fault(1, 2, 0.1, 0.2, "keep"),)), lambda k, a: np.zeros(4, int)),
 ])
 def test_reward_sums_to_minus_the_episode_cost(case, scn, actor):
-    from dgenv.score import CostTracker, case_weights
+    from dgenv.envs.cost import case_weights
+    from dgenv.score import CostTracker
 
     mod = {"ieee37_3mt": ieee37_3mt_v1, "aens": aens_v1}[case]
     env = mod.parallel_env()
@@ -234,7 +235,7 @@ def test_compiled_trip_rule_equals_the_cost_module():
 def test_compiled_interval_charges_equal_the_cost_module():
     from dgenv.envs import _fast_v1
     from dgenv.envs.cost import KWH_PER_MWS, RIDE_THROUGH_V, j_cost_kwh, update_held
-    from dgenv.score import case_weights
+    from dgenv.envs.cost import case_weights
 
     rng = np.random.default_rng(1)
     n, A, W, new = 6, 3, 5, 2

@@ -26,7 +26,7 @@ each agent's own DG and terms of the team, and each interval's increment is char
 So ``sum_i own_i + team`` summed over the episode is the episode cost (the centralised views'
 reward is minus its increment / ``reward_scale``), while each agent's return is minus its own
 terms and the whole team's. ``P0_i`` is DG ``i``'s real power at the episode's start (MW, at
-least 0); the weights are the benchmark's (``dgenv.score.case_weights``: :func:`cost_weights`
+least 0); the weights are the benchmark's (:func:`dgenv.envs.cost.case_weights`: ``cost_weights``
 at the case's nominal dispatch, fixed per case).
 """
 
@@ -35,7 +35,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import _fast_v1
-from .cost import F_RIDE_THROUGH_HZ, KWH_PER_MWS, RIDE_THROUGH_V, V_CEASE, blackout_load_mw, dead_load_mw
+from .cost import F_RIDE_THROUGH_HZ, KWH_PER_MWS, RIDE_THROUGH_V, V_CEASE, blackout_load_mw, case_weights, \
+    dead_load_mw
 
 #: default kWh-equivalent per reward unit (a typical episode return of 1-10 in magnitude)
 REWARD_SCALE = {"ieee37_2mt": 0.05, "ieee37_3mt": 0.05, "ieee37_mt_sofc": 0.05, "aens": 0.2}
@@ -74,8 +75,6 @@ class CostLedger:
     """
 
     def __init__(self, case: str, n: int, A: int, horizon: float, interval: float, fn_hz):
-        from ..score import case_weights
-
         self.n, self.A = int(n), int(A)
         self.horizon, self.T = float(horizon), float(interval)
         self.fn = np.asarray(fn_hz, dtype=float)
