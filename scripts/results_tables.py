@@ -1,8 +1,10 @@
-"""Markdown results tables from benchmark summaries: ``python scripts/results_tables.py DIR ...``.
+"""Markdown results tables: ``python scripts/results_tables.py DIR ...``.
 
-Each DIR is a ``dgenv benchmark --out`` directory (its ``summary.json``). One table per case:
-a row per policy, and for every (task, set) pair the secure share, the score IQM and the
-probability of improvement over the comparison policy, each with its 95 % interval.
+A DIR holding ``summary.json`` is a ``dgenv benchmark --out`` directory: one table per case, a
+row per policy, and for every (task, set) pair the secure share, the score IQM and the
+probability of improvement over the comparison policy, each with its 95 % interval. A DIR
+holding ``headroom.json`` (``dgenv headroom --out``) goes into one headroom table: a row per
+(task, set).
 """
 
 import json
@@ -42,5 +44,28 @@ def tables(dirs) -> str:
     return "\n".join(out)
 
 
+def headroom_table(dirs) -> str:
+    rows = [json.loads((Path(d) / "headroom.json").read_text()) for d in dirs]
+    rows.sort(key=lambda r: (r["case"], r["env"], r["scenarios"]))
+    out = ["| task | set | stable: fixed PSS / oracle | headroom stable [95 % CI] | headroom secure [95 % CI] | "
+           "cost lower [95 % CI] | gain by trips / references / settings |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        p, lv = r["policies"], r["levers"]
+        hc = r["headroom_cost"]
+        out.append(f"| {r['env']} | `{r['scenarios']}` | {p['fixed-pss']['stable_share']['value']:.3f} / "
+                   f"{p['oracle']['stable_share']['value']:.3f} | {_cell(r['headroom_stable_share'], '+.3f')} | "
+                   f"{_cell(r['headroom_secure_share'], '+.3f')} | {100 * hc['value']:.1f} % [{100 * hc['lo']:.1f}, "
+                   f"{100 * hc['hi']:.1f}] | {100 * lv['trip_share_of_gain']:.0f} / "
+                   f"{100 * lv.get('references_share_of_gain', 0.0):.0f} / {100 * lv['settings_share_of_gain']:.0f} % |")
+    return "\n".join(out) + "\n"
+
+
 if __name__ == "__main__":
-    print(tables(sys.argv[1:]))
+    dirs = sys.argv[1:]
+    bench = [d for d in dirs if (Path(d) / "summary.json").is_file()]
+    head = [d for d in dirs if (Path(d) / "headroom.json").is_file()]
+    if head:
+        print(headroom_table(head))
+    if bench:
+        print(tables(bench))
