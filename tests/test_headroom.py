@@ -156,3 +156,31 @@ def test_v1_oracle_and_levers_in_the_benchmark(tmp_path):
     assert got["cost"] == pytest.approx(row["cost"], rel=1e-9, abs=1e-12)
     fixed = run_policy_episode(env, Constant(0), scn)
     assert fixed["cost"] != pytest.approx(got["cost"])          # the levers changed the episode
+
+
+TASKS = ("ieee37_2mt_v0", "ieee37_3mt_v0", "ieee37_mt_sofc_v0", "aens_v0",
+         "ieee37_2mt_v1", "ieee37_3mt_v1", "ieee37_mt_sofc_v1", "aens_v1")
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_shipped_files_fit_their_task(task):
+    """Every task ships a time-only schedule for its agents and version; every shipped headroom
+    file covers all the scenarios of its set, with the oracle never above fixed PSS."""
+    from dgenv.benchmark import load_headroom
+    from dgenv.envs import info_for
+    from dgenv.headroom import shipped_path as headroom_path
+    from dgenv.time_only import load_schedule, shipped_path
+
+    info = info_for(task)
+    sched = load_schedule(shipped_path(task), info.case, info.version)
+    assert len(sched["settings"]) == len(sched["agents"])
+    for set_name in ("test", "test-ood"):
+        path = headroom_path(task, set_name)
+        if not path.is_file():
+            continue
+        ids = [s.id for s in get_set(set_name, info.case)]
+        rows = load_headroom(path, ids)
+        data = json.loads(path.read_text())
+        assert data["env"] == task and data["scenarios"] == set_name and data["n"] == len(ids)
+        assert data["policies"]["oracle"]["cost_mean"]["value"] <= data["policies"]["fixed-pss"]["cost_mean"]["value"]
+        assert all(np.isfinite(r["cost"]) for r in rows.values())
