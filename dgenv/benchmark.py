@@ -6,8 +6,18 @@ scenario, and writes:
 
 - ``DIR/per_episode.csv``: one row per (policy, scenario);
 - ``DIR/benchmark.csv``: one row per policy (the metrics below);
-- ``DIR/report.md``: the same as a markdown table, with these definitions;
-- ``DIR/benchmark.png``: bar charts of mean J_LCA and stable share with their 95 % intervals.
+- ``DIR/summary.json``: per policy the scores of :func:`score_summary` (secure and stable share,
+  cost, normalised score mean and IQM, probability of improvement over ``--against``, paired cost
+  difference, each with a 95 % interval; ``docs/benchmark.md``);
+- ``DIR/report.md``: the same as markdown tables, with these definitions;
+- ``DIR/benchmark.png``: bar charts of mean J_LCA, stable share, secure share and score IQM with
+  their 95 % intervals.
+
+The task may be v0 or v1 (``ieee37_3mt_v1``): the built-in policies act through v1's components
+(:class:`_EnvPolicy`); the MAS runs in its own v0 environment (its levers, settings and
+breakers, are v1's too). ``fixed-pss``, the score's anchor, always runs; the oracle of a
+``dgenv headroom`` file (the shipped one of the task and set by default) gives the score's 100
+and an ``oracle`` row.
 
 Policies (``--policies``, comma separated):
 
@@ -19,6 +29,10 @@ Policies (``--policies``, comma separated):
                    (``initial_setting`` 1) throughout, no disconnection
 ``ieee1547-trip``  discrete mode, the case's own controller, and each DG's breaker opened from its
                    own observation by the voltage trip rules of :class:`IEEE1547Trip`
+``all-trip``       the case's own controller until the first sample outside IEEE 1547-2018's
+                   continuous-operation range, then the DG disconnects (:class:`AllTrip`)
+``time-only``      one open-loop schedule by time since the disturbance, tuned on ``train``
+                   (:mod:`dgenv.time_only`; ``time-only:FILE`` for another schedule)
 ``mas``            the reference multi-agent system (``agents_reference``: local agents with the
                    shipped classifiers and controller database, no global-agent learning between
                    episodes) in its own continuous-mode environment (:func:`agents_reference.mas_env`)
