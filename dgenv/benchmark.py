@@ -596,12 +596,21 @@ def _plot(summary: list, path: Path, title: str, scores: dict = None) -> None:
               ("stable_share", "stable_lo", "stable_hi", "stable share"),
               ("secure_share", "secure_lo", "secure_hi", "secure share (stable, every DG online)")]
     rows = [dict(s) for s in summary]
-    if scores and all(scores[n]["score_iqm"] is not None for n in names):
-        for r in rows:
-            d = scores[r["policy"]]["score_iqm"]
-            r["iqm"], r["iqm_lo"], r["iqm_hi"] = d["value"], d["lo"], d["hi"]
-        panels.append(("iqm", "iqm_lo", "iqm_hi", "score IQM (fixed PSS 0, oracle 100)"))
-    fig, axes = plt.subplots(1, len(panels), figsize=(max(5.0, 0.8 * len(names) + 1.5) * len(panels), 4.2))
+    extra = [("score_mean", "score mean (fixed PSS 0, oracle 100)"), ("score_iqm", "score IQM"),
+             ("prob_improvement", "P(improvement over the reference)")]
+    for key, label in extra:
+        if scores and all(scores[n].get(key) is not None for n in names):
+            for r in rows:
+                d = scores[r["policy"]][key]
+                r[key], r[key + "_lo"], r[key + "_hi"] = d["value"], d["lo"], d["hi"]
+            panels.append((key, key + "_lo", key + "_hi", label))
+    ncol = 3
+    nrow = -(-len(panels) // ncol)
+    width = max(5.0, 0.6 * len(names) + 1.5)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(width * ncol, 4.2 * nrow), squeeze=False)
+    axes = axes.ravel()
+    for ax in axes[len(panels):]:
+        ax.set_visible(False)
     for ax, (key, lo, hi, label) in zip(axes, panels):
         m = np.array([r[key] for r in rows])
         err = np.array([[m[i] - rows[i][lo] for i in range(len(m))], [rows[i][hi] - m[i] for i in range(len(m))]])
@@ -609,7 +618,7 @@ def _plot(summary: list, path: Path, title: str, scores: dict = None) -> None:
         ax.set_xticks(x, names, rotation=30, ha="right")
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
-        if "share" in key:
+        if "share" in key or key == "prob_improvement":
             ax.set_ylim(0, 1.05)
     fig.suptitle(title + " (bars: 95 % intervals)")
     fig.tight_layout()
