@@ -93,7 +93,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 import time
 from pathlib import Path
@@ -513,15 +512,11 @@ def bootstrap_ci(x, seed: int = 0, level: float = 0.95, resamples: int = BOOTSTR
     return float(np.quantile(means, a)), float(np.quantile(means, 1.0 - a))
 
 
-def wilson_ci(k: int, n: int, z: float = 1.959964) -> tuple:
-    """Wilson 95 % interval of a share ``k / n``."""
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    d = 1.0 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
+def wilson_ci(k: int, n: int) -> tuple:
+    """Wilson 95 % interval of a share ``k / n`` (:func:`dgenv.score.wilson`)."""
+    from .score import wilson
+
+    return wilson(k, n)
 
 
 def summarise(rows: list, seed: int = 0) -> dict:
@@ -655,15 +650,13 @@ def load_headroom(path, scenario_ids) -> dict:
     """The oracle's per-scenario episode rows of a ``dgenv headroom`` file (``headroom.json``),
     keyed by scenario id; ``ValueError`` names a missing file, a bad format or a scenario of the
     benchmark the file does not cover."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"headroom: no file {str(path)!r} (write one with: dgenv headroom ENV --scenarios SET --out DIR)")
+    from .headroom import FORMAT, SCHEMA
+    from .sidecar import read_sidecar
+
     try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"headroom: {path} is not JSON ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != "dgenv-headroom":
-        raise ValueError(f"headroom: {path} is not a dgenv headroom file (field 'format')")
+        data = read_sidecar(path, FORMAT, SCHEMA)
+    except ValueError as exc:
+        raise ValueError(f"headroom: {exc} (write one with: dgenv headroom ENV --scenarios SET --out DIR)") from None
     rows = {r["scenario"]: r for r in data.get("episodes", []) if r.get("policy") == "oracle"}
     missing = [sid for sid in scenario_ids if sid not in rows]
     if missing:

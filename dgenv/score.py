@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from .envs.cost import (KWH_PER_MWS, RIDE_THROUGH_V, blackout_load_mw, case_weights, dead_load_mw, episode_cost,
-                        j_cost_kwh, trip_permitted, update_held)
+                        j_cost_kwh, remaining_load_mws, trip_permitted, update_held)
 
 SCORE_FIXED, SCORE_ORACLE, SCORE_FLOOR = 0.0, 100.0, -100.0
 DELTA_SHARE = 0.01                 # no-headroom floor of the score's denominators, share of c_worst
@@ -147,26 +147,8 @@ class CostTracker:
         failed = str(c.verdict[b]) in FAILURES
         lost = self.p0[b].sum() if failed else (self.p0[b] * ~c.connected[b]).sum()
         self.e_gen[b] += lost * left * KWH_PER_MWS
-        self.e_ns[b] += self._remaining_dead_mws(e, b, left, blackout_load_mw if failed else dead_load_mw) * KWH_PER_MWS
+        self.e_ns[b] += remaining_load_mws(e, b, left, blackout_load_mw if failed else dead_load_mw) * KWH_PER_MWS
         self.closed[b] = True
-
-    @staticmethod
-    def _remaining_dead_mws(e, b, left, dead) -> float:
-        """MW s of load ``dead`` (a function of the network state) from now to ``left`` s ahead,
-        following the scenario's pending line, load and machine switching."""
-        sim, sys_ = e.sim, e.system
-        t, t_end = sim.t, sim.t + left
-        cond, total = sim._cond[b], 0.0
-        for t_a, act in sim._pending[b]:
-            if act[0] not in ("line", "load", "gen"):
-                continue
-            if t_a >= t_end:
-                break
-            if t_a > t:
-                total += dead(sys_, cond) * (t_a - t)
-                t = t_a
-            cond = sys_.apply(cond, act)
-        return total + dead(sys_, cond) * max(t_end - t, 0.0)
 
     def terms(self, b: int) -> dict:
         """The cost terms and cost of the finished episode in slot ``b`` (kWh, pu^2 s)."""

@@ -101,15 +101,12 @@ def tune(env_name: str, n: int = 48, particles: int = 16, generations: int = 8, 
 def load_schedule(path, case: str, version: int = 0) -> dict:
     """A schedule file for ``case`` and task ``version``; ``ValueError`` names a missing file, a bad
     format, another case or another task version."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"time-only: no schedule file {str(path)!r} (write one with: dgenv tune-time-only ENV --out FILE)")
+    from .sidecar import read_sidecar
+
     try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"time-only: {path} is not JSON ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ValueError(f"time-only: {path} is not a time-only schedule (field 'format')")
+        data = read_sidecar(path, FORMAT, SCHEMA)
+    except ValueError as exc:
+        raise ValueError(f"time-only: {exc} (write a schedule with: dgenv tune-time-only ENV --out FILE)") from None
     if data.get("case") != case:
         raise ValueError(f"time-only: {path} is for case {data.get('case')!r}, the benchmark runs {case!r}")
     if int(data.get("version", 0)) != version:

@@ -121,13 +121,13 @@ def test_time_only_schedule_file_checks(tmp_path):
     from dgenv.time_only import load_schedule
 
     bad = tmp_path / "s.json"
-    bad.write_text(json.dumps({"format": "dgenv-time-only", "case": "aens", "agents": ["G_P", "G_S"],
+    bad.write_text(json.dumps({"format": "dgenv-time-only", "schema_version": 1, "case": "aens", "agents": ["G_P", "G_S"],
                                "settings": [[1] * 6, [1] * 6], "trip_s": [None, None]}))
     with pytest.raises(ValueError, match="case"):
         load_schedule(bad, "ieee37_3mt")
-    with pytest.raises(ValueError, match="no schedule file"):
+    with pytest.raises(ValueError, match="time-only: path: .* does not exist"):
         load_schedule(tmp_path / "missing.json", "aens")
-    bad.write_text(json.dumps({"format": "dgenv-time-only", "case": "aens", "agents": ["G_P", "G_S"],
+    bad.write_text(json.dumps({"format": "dgenv-time-only", "schema_version": 1, "case": "aens", "agents": ["G_P", "G_S"],
                                "settings": [[1] * 6], "trip_s": [None, None]}))
     with pytest.raises(ValueError, match="one entry per agent"):
         load_schedule(bad, "aens")

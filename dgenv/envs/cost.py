@@ -138,6 +138,24 @@ def blackout_load_mw(system, cond) -> float:
     return _load_mw(system, cond, lambda i: labels[i] not in grid)
 
 
+def remaining_load_mws(entry, b: int, left: float, load_mw) -> float:
+    """MW s of the load ``load_mw(system, condition)`` of scenario ``b`` of ``entry`` from now to
+    ``left`` s ahead, following the scenario's pending line, load and machine switching."""
+    sim, sys_ = entry.sim, entry.system
+    t, t_end = sim.t, sim.t + left
+    cond, total = sim._cond[b], 0.0
+    for t_a, act in sim._pending[b]:
+        if act[0] not in ("line", "load", "gen"):
+            continue
+        if t_a >= t_end:
+            break
+        if t_a > t:
+            total += load_mw(sys_, cond) * (t_a - t)
+            t = t_a
+        cond = sys_.apply(cond, act)
+    return total + load_mw(sys_, cond) * max(t_end - t, 0.0)
+
+
 def _load_mw(system, cond, dead) -> float:
     mva = system.case.mva
     scale = cond.load_scale

@@ -36,6 +36,7 @@ import numpy as np
 
 from . import _fast_v1
 from .cost import F_RIDE_THROUGH_HZ, KWH_PER_MWS, RIDE_THROUGH_V, V_CEASE, blackout_load_mw, case_weights, \
+    remaining_load_mws, \
     dead_load_mw
 
 #: default kWh-equivalent per reward unit (a typical episode return of 1-10 in magnitude)
@@ -46,24 +47,6 @@ TERMS = ("e_gen_kwh", "e_ns_kwh", "j_lca", "j_cost_kwh", "rt_trip_kwh")
 def default_reward_scale(case: str) -> float:
     """The default ``reward_scale`` of ``case`` (kWh per reward unit)."""
     return REWARD_SCALE.get(case.split("@")[0], 0.05)
-
-
-def remaining_load_mws(entry, b: int, left: float, load_mw) -> float:
-    """MW s of the load ``load_mw(system, condition)`` of scenario ``b`` of ``entry`` from now to
-    ``left`` s ahead, following the scenario's pending line, load and machine switching."""
-    sim, sys_ = entry.sim, entry.system
-    t, t_end = sim.t, sim.t + left
-    cond, total = sim._cond[b], 0.0
-    for t_a, act in sim._pending[b]:
-        if act[0] not in ("line", "load", "gen"):
-            continue
-        if t_a >= t_end:
-            break
-        if t_a > t:
-            total += load_mw(sys_, cond) * (t_a - t)
-            t = t_a
-        cond = sys_.apply(cond, act)
-    return total + load_mw(sys_, cond) * max(t_end - t, 0.0)
 
 
 class CostLedger:
