@@ -548,12 +548,12 @@ def add_cli(sub) -> None:
 
 
 def cmd_headroom(args) -> int:
+    if args.ship and args.n is not None:
+        raise ValueError("ship: only a whole set is shipped (drop --n)")
     res = run_headroom(args.env, args.scenarios, args.out, args.n, args.particles, args.generations, args.seed,
                        not args.quiet)
     print(headroom_table(res), end="")
     print(f"wrote {Path(args.out) / 'headroom.json'}")
     if args.ship:
-        if args.n is not None:
-            raise ValueError("ship: only a whole set is shipped (drop --n)")
         print(f"wrote {ship(res)}")
     return 0
