@@ -348,7 +348,45 @@ class MAS:
         return self.policy(obs, infos)
 
 
-def load_learned(path, name: str = None):
+TRAINING_ONLY_OPTIONS = ("scenarios", "agent_death", "failure_shared", "num_threads", "reward_scale")
+"""Options of a learned policy's ``policy.json`` ``env_options`` that describe its training, not its
+task, and are not checked: the training scenarios (the benchmark runs its frozen set),
+``agent_death`` (the benchmark keeps every agent to the horizon), the reward's options
+(``failure_shared``, ``reward_scale`` and the v0 reward weights: only the ``reward`` column
+depends on them) and the simulator's thread count."""
+NO_SIDECAR_NOTE = "no policy.json: task not checked"
+
+
+def _as_json(value):
+    """``value`` as it reads back from a JSON file (tuples become lists, other objects strings)."""
+    return json.loads(json.dumps(value, default=str))
+
+
+def check_task(pol, env, env_name: str) -> None:
+    """Refuse (``ValueError`` naming the field, the recorded and the benchmark's value) a learned
+    policy ``pol`` whose ``policy.json`` ``env_options`` differ from the options of ``env``, the
+    benchmark's environment of task ``env_name`` it would run in (options of
+    :data:`TRAINING_ONLY_OPTIONS` and the reward weights excepted). A policy without a sidecar
+    (``pol.recorded_options`` None) is not checked."""
+    from .envs.dg_parallel import _WEIGHTS
+
+    recorded = getattr(pol, "recorded_options", None)
+    if recorded is None:
+        return
+    cfg = env.unwrapped.cfg
+    for key, value in recorded.items():
+        if key in TRAINING_ONLY_OPTIONS or key in _WEIGHTS:
+            continue
+        if not hasattr(cfg, key):
+            raise ValueError(f"policies: {pol.name}: policy.json env_options[{key!r}] = {value!r} is not an option "
+                             f"of the benchmark's {env_name} environment")
+        actual = _as_json(getattr(cfg, key))
+        if _as_json(value) != actual:
+            raise ValueError(f"policies: {pol.name}: policy.json env_options[{key!r}] is {value!r} (recorded), "
+                             f"the benchmark's {env_name} environment has {actual!r}")
+
+
+def load_learned(path, name: str = None, env_name: str = None):
     """The benchmark policy of a saved Stable-Baselines3 model (``.zip``).
 
     The ``policy.json`` sidecar next to it (written by the ``train`` scripts) gives ``algo``
@@ -357,25 +395,65 @@ def load_learned(path, name: str = None):
     ``env_options``; the benchmark builds its environment with them); without a sidecar the model
     is taken as a shared discrete PPO with the default options. Loading uses SB3's ``load``, which reads
     the tensors with ``torch.load(weights_only=True)``.
+
+    ``env_name``: the task the policy is to run on (a case, module name or Gymnasium id); when
+    given, the sidecar's ``env`` (and ``case``) must name the same task, version included, or a
+    ``ValueError`` says which field was recorded and which task was asked for. The sidecar's whole
+    ``env_options`` are kept as ``recorded_options`` (:func:`check_task` compares them with the
+    benchmark's environment). A model without a sidecar is not checked: its ``recorded_options``
+    is None and its ``note`` is :data:`NO_SIDECAR_NOTE` (the benchmark's report lists it).
+    ``ValueError`` also names a missing or unreadable model file and a sidecar that is not valid
+    JSON.
     """
     path = Path(path)
     name = name or f"{LEARNED_PREFIX}{path}"
     if not path.is_file():
         raise ValueError(f"policies: {name}: no model file {str(path)!r}")
-    meta = {}
+    meta = None
     side = path.with_name("policy.json")
     if side.is_file():
-        meta = json.loads(side.read_text())
-    algo, kind, mode = meta.get("algo", "PPO"), meta.get("kind", "shared"), meta.get("action_mode", "discrete")
-    import stable_baselines3 as sb3
+        try:
+            meta = json.loads(side.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"policies: {name}: {side} is not valid JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise ValueError(f"policies: {name}: {side} must hold a JSON object, not a {type(meta).__name__}")
+    info = None
+    if env_name is not None:
+        from .envs import info_for
 
+        info = info_for(env_name)
+    if meta is not None and info is not None:
+        from .envs import info_for
+
+        if "env" in meta:
+            try:
+                rec = info_for(str(meta["env"]))
+            except ValueError:
+                raise ValueError(f"policies: {name}: policy.json field 'env' is {meta['env']!r}, not a known "
+                                 f"task; the benchmark asks for {info.name}") from None
+            if rec.name != info.name:
+                raise ValueError(f"policies: {name}: policy.json field 'env' is {meta['env']!r} (task {rec.name}, "
+                                 f"recorded), the benchmark asks for {info.name}")
+        if "case" in meta and meta["case"] != info.case:
+            raise ValueError(f"policies: {name}: policy.json field 'case' is {meta['case']!r} (recorded), the "
+                             f"benchmark asks for {info.case!r}")
+    meta_d = meta or {}
+    algo, kind, mode = meta_d.get("algo", "PPO"), meta_d.get("kind", "shared"), meta_d.get("action_mode", "discrete")
     if algo not in ("PPO", "SAC"):
         raise ValueError(f"policies: {name}: policy.json field 'algo' must be PPO or SAC, got {algo!r}")
-    recorded = meta.get("env_options") or {}
+    recorded = meta_d.get("env_options") or {}
     if not isinstance(recorded, dict):
         raise ValueError(f"policies: {name}: policy.json field 'env_options' must be an object, got {recorded!r}")
     options = {k: recorded[k] for k in POLICY_ENV_OPTIONS if k in recorded}
-    model = getattr(sb3, algo).load(str(path), device="cpu")
+    import stable_baselines3 as sb3
+
+    try:
+        model = getattr(sb3, algo).load(str(path), device="cpu")
+    except Exception as exc:  # zipfile.BadZipFile, EOFError, KeyError, RuntimeError... on a damaged file
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        raise ValueError(f"policies: {name}: {path} is not a readable {algo} model ({type(exc).__name__}: "
+                         f"{first})") from None
     if kind == "shared":
         if mode != "discrete":
             raise ValueError(f"policies: {name}: a shared policy must be discrete, policy.json says {mode!r}")
@@ -385,6 +463,8 @@ def load_learned(path, name: str = None):
     else:
         raise ValueError(f"policies: {name}: policy.json field 'kind' must be 'shared' or 'centralised', got {kind!r}")
     pol.env_options = options
+    pol.recorded_options = dict(recorded) if meta is not None else None
+    pol.note = NO_SIDECAR_NOTE if meta is None else None
     return pol
 
 
@@ -412,7 +492,7 @@ def make_policy(name: str, env_name: str, seed: int = 0):
     if name == "mas":
         return MAS(case)
     if name.startswith(LEARNED_PREFIX):
-        return load_learned(name[len(LEARNED_PREFIX):], name)
+        return load_learned(name[len(LEARNED_PREFIX):], name, env_name)
     raise ValueError(f"policies: unknown policy {name!r}; known: {', '.join(BUILTIN_POLICIES)}, ppo:PATH")
 
 
@@ -623,7 +703,8 @@ def _plot(summary: list, path: Path, title: str, scores: dict = None) -> None:
     os.replace(tmp, path)
 
 
-def _report(env_name, case, set_name, n, seed, summary, failure_shared=False, scores=None, against=ANCHOR) -> str:
+def _report(env_name, case, set_name, n, seed, summary, failure_shared=False, scores=None, against=ANCHOR,
+            notes=None) -> str:
     shared = (" Reward with the cooperative failure penalty (`failure_shared=True`: a failure charges every DG "
               "of the episode)." if failure_shared else "")
     score_part = ""
@@ -639,6 +720,7 @@ def _report(env_name, case, set_name, n, seed, summary, failure_shared=False, sc
     return (f"# Benchmark: {env_name} on the `{set_name}` set\n\n"
             f"Case `{case}`, {n} scenarios (the same for every policy), seed {seed}.{shared}\n\n"
             + markdown_table(summary)
+            + "".join(f"\nNote: `{p}`: {text}.\n" for p, text in (notes or {}).items())
             + "\nDefinitions (`dgenv/benchmark.py`): J_LCA is summed over the DGs and stops accumulating when an "
               "episode fails, so read it with the stable share; interval of J_LCA: percentile bootstrap of the "
               "mean; stable share: Wilson interval; DGs online: breakers closed at the end over all DGs; ENS: DG "
@@ -731,12 +813,17 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
     normalised score is then None).
 
     Returns ``{"summary": [per-policy rows], "scores": {policy: score fields}, "episodes":
-    [per-episode rows], "scenarios": [ids], "files": {name: path}}``. ``ValueError`` names a bad
-    policy, set, ``n``, ``against`` or headroom file.
+    [per-episode rows], "scenarios": [ids], "notes": {policy: note}, "files": {name: path}}``.
+    ``ValueError`` names a bad policy, set, ``n``, ``against`` or headroom file, and a learned
+    policy recorded for another task or other options (:func:`load_learned`, :func:`check_task`),
+    before any episode runs; a learned policy without a ``policy.json`` runs unchecked and
+    ``notes`` (and the report) say so (:data:`NO_SIDECAR_NOTE`).
     """
     from .envs import info_for, make_parallel
     from .scenarios import get_set
 
+    if out_dir is not None and Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise ValueError(f"out: {out_dir} is an existing file; --out names the output directory")
     names = parse_policies(policies)
     info = info_for(env_name)
     case = info.case
@@ -775,6 +862,18 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
                                           **{"agent_death": False, **opts, **shared})
         return envs[key]
 
+    notes = {}
+    try:
+        for name, pol in made:
+            if isinstance(pol, (SharedLearned, CentralLearned)):
+                check_task(pol, env_for(pol), info.name)
+                if getattr(pol, "note", None):
+                    notes[name] = pol.note
+    except BaseException:
+        for e in envs.values():
+            e.close()
+        raise
+
     import torch
 
     threads = torch.get_num_threads()
@@ -804,7 +903,7 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
     summary = [summarise(by_policy[name], seed) for name in shown]
     scores = {name: score_summary(by_policy[name], by_policy[against], seed) for name in shown}
     result = {"summary": summary, "scores": scores, "episodes": episodes, "scenarios": [s.id for s in scns],
-              "files": {}}
+              "notes": notes, "files": {}}
     if out_dir is not None:
         from .atomic import write_text_atomic
 
@@ -818,7 +917,7 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
         write_text_atomic(files["summary.json"], json.dumps(
             _summary_json(env_name, case, scenarios, len(scns), seed, against, headroom, scores), indent=1) + "\n")
         write_text_atomic(files["report.md"], _report(env_name, case, scenarios, len(scns), seed, summary,
-                                                    bool(failure_shared), scores, against))
+                                                    bool(failure_shared), scores, against, notes))
         _plot(summary, files["benchmark.png"], f"{case}, {scenarios} set, {len(scns)} scenarios", scores)
         result["files"] = {k: str(v) for k, v in files.items()}
     return result
@@ -840,6 +939,8 @@ def cmd_benchmark(args) -> int:
                         headroom=None if args.headroom == "none" else args.headroom)
     print(markdown_table(res["summary"]), end="")
     print(score_table(res["scores"], args.against), end="")
+    for name, text in res["notes"].items():
+        print(f"note: {name}: {text}")
     print(f"wrote {res['files']['report.md']}")
     return 0
 

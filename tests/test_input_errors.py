@@ -1,0 +1,106 @@
+"""Bad inputs give one-line messages (CLI: exit 2, no traceback, nothing written) or a
+``ValueError`` naming the field, never a silent wrong result."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "train" / "shipped"
+
+
+def run_cli(*args, cwd=None):
+    """``python -m dgenv ARGS``: ``(returncode, stdout, stderr)``."""
+    p = subprocess.run([sys.executable, "-m", "dgenv", *map(str, args)], capture_output=True, text=True,
+                       cwd=cwd or ROOT, timeout=120)
+    return p.returncode, p.stdout, p.stderr
+
+
+def assert_one_line_error(rc, err, *needles):
+    assert rc == 2, err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("dgenv: error: "), err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+
+
+def _copy_policy(src: str, dst: Path, **changes) -> Path:
+    """A copy of a shipped policy's ``model.zip`` and ``policy.json`` with fields of the sidecar
+    replaced (``env_options`` merged); returns the model path."""
+    dst.mkdir(parents=True, exist_ok=True)
+    shutil.copy(SHIPPED / src / "model.zip", dst / "model.zip")
+    meta = json.loads((SHIPPED / src / "policy.json").read_text())
+    opts = changes.pop("env_options", {})
+    meta.update(changes)
+    meta["env_options"] = {**meta["env_options"], **opts}
+    (dst / "policy.json").write_text(json.dumps(meta))
+    return dst / "model.zip"
+
+
+# ---------------------------------------------------------------- 1. a learned policy's task
+def test_benchmark_refuses_a_policy_of_another_task(tmp_path):
+    out = tmp_path / "bench"
+    rc, _, err = run_cli("benchmark", "ieee37_3mt_v0", "--policies", "ppo:train/shipped/ppo_aens_v0/model.zip",
+                         "--out", out, "--n", "1", "--quiet")
+    assert_one_line_error(rc, err, "'env'", "aens_v0", "ieee37_3mt_v0")
+    assert not out.exists()
+
+
+def test_load_learned_checks_env_and_version(tmp_path):
+    from dgenv.benchmark import load_learned
+
+    model = SHIPPED / "ppo_ieee37_3mt_v0" / "model.zip"
+    assert load_learned(model, env_name="ieee37_3mt").env_options == {}      # the case names its v0 task
+    with pytest.raises(ValueError, match=r"'env' is 'ieee37_3mt_v0'.*asks for ieee37_3mt_v1"):
+        load_learned(model, env_name="ieee37_3mt_v1")
+    odd = _copy_policy("ppo_ieee37_3mt_v0", tmp_path / "odd", case="aens")
+    with pytest.raises(ValueError, match=r"'case' is 'aens'.*'ieee37_3mt'"):
+        load_learned(odd, env_name="ieee37_3mt_v0")
+
+
+def test_benchmark_refuses_recorded_options_that_differ(tmp_path):
+    from dgenv.benchmark import run_benchmark
+
+    model = _copy_policy("ppo_ieee37_3mt_v0", tmp_path / "w7", env_options={"obs_window": 7})
+    with pytest.raises(ValueError, match=r"env_options\['obs_window'\] is 7 \(recorded\).*has 5"):
+        run_benchmark("ieee37_3mt_v0", f"ppo:{model}", "test", tmp_path / "out", n=1, progress=False)
+    assert not (tmp_path / "out").exists()
+    mode = _copy_policy("ppo_ieee37_3mt_v0", tmp_path / "mode", env_options={"action_mode": "continuous"})
+    with pytest.raises(ValueError, match=r"env_options\['action_mode'\] is 'continuous'.*'discrete'"):
+        run_benchmark("ieee37_3mt_v0", f"ppo:{mode}", "test", None, n=1, progress=False)
+
+
+def test_a_model_without_sidecar_is_flagged_not_checked(tmp_path):
+    from dgenv.benchmark import NO_SIDECAR_NOTE, load_learned
+
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    shutil.copy(SHIPPED / "ppo_aens_v0" / "model.zip", bare / "model.zip")
+    pol = load_learned(bare / "model.zip", env_name="ieee37_3mt_v0")
+    assert pol.recorded_options is None and pol.note == NO_SIDECAR_NOTE
+    assert load_learned(SHIPPED / "ppo_aens_v0" / "model.zip", env_name="aens_v0").note is None
+
+
+def test_a_truncated_model_zip_is_a_value_error(tmp_path):
+    from dgenv.benchmark import load_learned
+
+    data = (SHIPPED / "ppo_ieee37_3mt_v0" / "model.zip").read_bytes()
+    cut = tmp_path / "model.zip"
+    cut.write_bytes(data[:len(data) // 2])
+    with pytest.raises(ValueError, match=r"is not a readable PPO model"):
+        load_learned(cut)
+
+
+def test_benchmark_out_an_existing_file(tmp_path):
+    f = tmp_path / "taken.txt"
+    f.write_text("keep me\n")
+    rc, _, err = run_cli("benchmark", "ieee37_3mt_v0", "--policies", "fixed-pss", "--out", f, "--n", "1", "--quiet")
+    assert_one_line_error(rc, err, "out:", str(f))
+    assert f.read_text() == "keep me\n"
