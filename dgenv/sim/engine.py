@@ -20,7 +20,9 @@ environments' 20 ms control interval) with ``dt <= 2 T_min`` for the smallest ti
 constants included (so ``|h*lambda| <= 2`` on the fastest decoupled mode, inside RK4's
 stability bound of 2.78, even when a fault at the terminals makes it that fast), and ``dt * |lambda|max <= 2`` for the
 fastest eigenvalue of the linearisation at the initial point (RK4's stability bound is 2.78).
-The LFPI anti-windup rate ``kw`` (858 1/s on ``ieee37_3mt``) sets no bound: the kernel
+A step given by the caller (``Simulator(dt=...)``) is refused above :func:`step_limit`, the
+RK4 stability limit of the case's fastest mode (``2.785 T`` for a time constant ``T``; the
+stability region's edge for an eigenvalue). The LFPI anti-windup rate ``kw`` (858 1/s on ``ieee37_3mt``) sets no bound: the kernel
 integrates that state exponentially (``dgenv/sim/models/lfpi.py``). Measured on ``ieee37_3mt`` without prime
 movers: 5 ms gives a largest rotor-angle error of 0.08 degrees against a 0.125 ms reference,
 against 2.6 degrees for ANDES at its default 33 ms step (``dgenv bench``).
@@ -95,8 +97,24 @@ def _reset_rows(b, x, x0, mach, mach0, exc, exc0, pss, pss0, gov, gov0, status, 
         cur[r] = k0
 
 
-def _fastest_rate(system) -> float:
-    """Largest eigenvalue magnitude (1/s) of the linearisation at the initial point."""
+RK4_REAL_BOUND = 2.785   # RK4 is stable for a real eigenvalue lambda < 0 while h*|lambda| <= 2.785
+
+
+def _rk4_ray_bound(angle: float) -> float:
+    """Largest ``r`` with ``|R(r e^{i angle})| <= 1`` for RK4's stability function ``R``.
+
+    ``angle`` (rad, in [pi/2, pi]) is the direction of a left-half-plane eigenvalue; the bound
+    runs from 2.62 (near 125 degrees) to 2.95 (near 100 degrees), 2.785 on the real axis.
+    """
+    d = np.exp(1j * angle)
+    r = np.linspace(0.0, 3.2, 3201)[1:]
+    z = r * d
+    bad = np.abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24) > 1 + 1e-12
+    return float(r[np.argmax(bad)]) if bad.any() else 3.2
+
+
+def _linear_modes(system):
+    """Eigenvalues (1/s) and eigenvectors of the linearisation at the initial point."""
     z, vc, _, _, gon, zscale = system.reduce(system.initial_condition())
     args = (system.mach, system.exc, system.pss, system.gov, z, vc, gon, system.zip_si,
             system.zip_sp, zscale, system.zip_vmin)
@@ -109,31 +127,87 @@ def _fastest_rate(system) -> float:
         xp.flat[k] += h
         xm.flat[k] -= h
         jac[:, k] = (derivatives_at(xp, *args) - derivatives_at(xm, *args)).ravel() / (2 * h)
-    return float(np.abs(np.linalg.eigvals(jac)).max())
+    return np.linalg.eig(jac)
+
+
+def _fastest_rate(system) -> float:
+    """Largest eigenvalue magnitude (1/s) of the linearisation at the initial point."""
+    return float(np.abs(_linear_modes(system)[0]).max())
+
+
+def _time_constants(system) -> list:
+    """``(T, label)`` for every positive model time constant (s) that bounds the step: the
+    machines' open- and short-circuit transient and subtransient constants, exciter, stabiliser
+    and governor lags (see the module docstring)."""
+    ids = system.gen_ids
+    mach, exc, gov, pss = system.mach, system.exc, system.pss, system.gov
+    out = []
+
+    def add(rows, col_names, what):
+        for g in np.flatnonzero(rows):
+            for col, name in col_names:
+                t = col(g) if callable(col) else exc_gov_pss[what][g, col]
+                if t > 0:
+                    out.append((float(t), f"{what_model[what](g)} {name} of {ids[g]}"))
+
+    exc_gov_pss = {"mach": mach, "exc": exc, "gov": gov, "pss": pss}
+    what_model = {"mach": lambda g: "GENROU", "pss": lambda g: "IEEEST",
+                  "exc": lambda g: {L.EXC_SEXS: "SEXS", L.EXC_EXST1: "EXST1"}[int(exc[g, L.E_TYPE])],
+                  "gov": lambda g: {L.GOV_GAST: "GAST", L.GOV_ROWEN: "ROWEN"}[int(gov[g, L.G_TYPE])]}
+    rou = mach[:, L.M_KIND] == L.MACH_GENROU
+    m = mach
+    add(rou, [(L.M_TD20, "Td0''"), (L.M_TQ20, "Tq0''"),
+              (lambda g: m[g, L.M_TD10] * m[g, L.M_XD1] / m[g, L.M_XD], "Td' (short-circuit)"),
+              (lambda g: m[g, L.M_TD20] * m[g, L.M_XD2] / m[g, L.M_XD1], "Td'' (short-circuit)"),
+              (lambda g: m[g, L.M_TQ20] * m[g, L.M_XD2] / m[g, L.M_XQ1], "Tq'' (short-circuit)")], "mach")
+    add(rou & (m[:, L.M_XQ1] < m[:, L.M_XQ]),
+        [(lambda g: m[g, L.M_TQ10] * m[g, L.M_XQ1] / m[g, L.M_XQ], "Tq' (short-circuit)")], "mach")
+    add(exc[:, L.E_TYPE] == L.EXC_SEXS, [(L.E_SEXS_TE, "TE"), (L.E_SEXS_TB, "TB")], "exc")
+    add(exc[:, L.E_TYPE] == L.EXC_EXST1, [(L.E_ST1_TR, "TR"), (L.E_ST1_TB, "TB"), (L.E_ST1_TA, "TA"),
+                                          (L.E_ST1_TF, "TF")], "exc")
+    add(pss[:, L.P_ON] > 0, [(L.P_T2, "T2"), (L.P_T4, "T4"), (L.P_T6, "T6")], "pss")
+    add(gov[:, L.G_TYPE] == L.GOV_GAST, [(L.G_GAST_T1, "T1"), (L.G_GAST_T2, "T2"), (L.G_GAST_T3, "T3")], "gov")
+    add(gov[:, L.G_TYPE] == L.GOV_ROWEN,
+        [(L.G_RW_TF, "TF"), (L.G_RW_ECR, "ECR"), (L.G_RW_TCD, "TCD"),
+         (lambda g: gov[g, L.G_RW_B] / gov[g, L.G_RW_C], "B/C")], "gov")
+    return out
+
+
+def step_limit(system) -> tuple:
+    """RK4 stability limit of the step for ``system``: ``(h_max, mode)``.
+
+    ``h_max`` (s) is the smallest of ``2.785 T`` over the model time constants ``T`` (the
+    decoupled mode ``-1/T``, short-circuit constants included: a fault at the terminals makes
+    them that fast) and, over the eigenvalues ``lambda`` of the linearisation at the initial
+    point, the step at which ``h lambda`` leaves RK4's stability region (a mode on or right of
+    the imaginary axis is held to the axis's bound, ``|h lambda| <= 2.83``). ``mode`` names what
+    sets it (a model time constant, or an eigenvalue and the state that dominates it). A step
+    above ``h_max`` makes that mode grow instead of decay. Computed once per system.
+    """
+    cached = getattr(system, "_step_limit", None)
+    if cached is not None:
+        return cached
+    best = (np.inf, "no mode")
+    for t, label in _time_constants(system):
+        if RK4_REAL_BOUND * t < best[0]:
+            best = (RK4_REAL_BOUND * t, f"{label} = {t:.4g} s")
+    lam, vec = _linear_modes(system)
+    scale = max(1.0, float(np.abs(lam).max()))
+    for k in np.flatnonzero(np.abs(lam) > 1e-6 * scale):
+        # a mode on (or, numerically, just right of) the imaginary axis is held to the axis's bound
+        h = _rk4_ray_bound(float(np.clip(abs(np.angle(lam[k])), np.pi / 2, np.pi))) / abs(lam[k])
+        if h < best[0] * (1 - 1e-3):          # a time constant's name is clearer: it wins ties
+            g, s = divmod(int(np.argmax(np.abs(vec[:, k]))), L.NSTATE)
+            best = (h, f"eigenvalue {lam[k].real:.4g}{lam[k].imag:+.4g}j 1/s of the linearisation at the "
+                       f"initial point (dominant state {system.gen_ids[g]}.{L.STATE_NAMES[s]})")
+    system._step_limit = best
+    return best
 
 
 def choose_step(system) -> float:
     """Default integration step for ``system`` (see the module docstring)."""
-    rou = system.mach[system.mach[:, L.M_KIND] == L.MACH_GENROU]
-    # open-circuit and short-circuit (terminals shorted: the fastest a fault makes them) constants
-    consts = [rou[:, [L.M_TD20, L.M_TQ20]].ravel(),
-              rou[:, L.M_TD10] * rou[:, L.M_XD1] / rou[:, L.M_XD],
-              rou[:, L.M_TD20] * rou[:, L.M_XD2] / rou[:, L.M_XD1],
-              rou[:, L.M_TQ20] * rou[:, L.M_XD2] / rou[:, L.M_XQ1]]
-    q = rou[rou[:, L.M_XQ1] < rou[:, L.M_XQ]]
-    consts.append(q[:, L.M_TQ10] * q[:, L.M_XQ1] / q[:, L.M_XQ])
-    exc, gov, pss = system.exc, system.gov, system.pss
-    sexs_ = exc[:, L.E_TYPE] == L.EXC_SEXS
-    st1 = exc[:, L.E_TYPE] == L.EXC_EXST1
-    consts += [exc[sexs_][:, [L.E_SEXS_TE, L.E_SEXS_TB]].ravel(),
-               exc[st1][:, [L.E_ST1_TR, L.E_ST1_TB, L.E_ST1_TA, L.E_ST1_TF]].ravel(),
-               pss[pss[:, L.P_ON] > 0][:, [L.P_T2, L.P_T4, L.P_T6]].ravel(),
-               gov[gov[:, L.G_TYPE] == L.GOV_GAST][:, [L.G_GAST_T1, L.G_GAST_T2, L.G_GAST_T3]].ravel()]
-    rw = gov[gov[:, L.G_TYPE] == L.GOV_ROWEN]
-    consts += [rw[:, [L.G_RW_TF, L.G_RW_ECR, L.G_RW_TCD]].ravel(), (rw[:, L.G_RW_B] / rw[:, L.G_RW_C]).ravel()]
-    allc = np.concatenate(consts)
-    allc = allc[allc > 0]
-    t_min = allc.min() if allc.size else 1.0
+    t_all = [t for t, _ in _time_constants(system)]
+    t_min = min(t_all) if t_all else 1.0
     rate = _fastest_rate(system)
     for h in STEP_CANDIDATES:
         if h <= 2.0 * t_min + 1e-12 and h * rate <= 2.0:
@@ -173,6 +247,10 @@ class Simulator:
             raise ValueError(f"batch: must be a positive integer, got {batch!r}")
         if not (isinstance(dt, (int, float)) and 0 < dt <= 0.05):
             raise ValueError(f"dt: must be in (0, 0.05] s, got {dt!r}")
+        h_max, mode = step_limit(sys_)
+        if dt > h_max:
+            raise ValueError(f"dt: {dt:g} s is above the integrator's (RK4) stability limit {h_max:.4g} s "
+                             f"for case {sys_.case.name}, set by its fastest mode: {mode}")
         if record not in RECORD_MODES:
             raise ValueError(f"record: must be one of {RECORD_MODES}, got {record!r}")
         if not isinstance(record_every, int) or record_every < 1:
