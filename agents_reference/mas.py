@@ -41,7 +41,7 @@ def shipped_database(case: str) -> ControllerDB:
 
     if case not in SHIPPED_DB:
         raise ValueError(f"case: no shipped controller database for {case!r} (have {sorted(SHIPPED_DB)})")
-    return ControllerDB.load(DATA_DIR / SHIPPED_DB[case])
+    return ControllerDB.load(DATA_DIR / SHIPPED_DB[case], case=case)
 
 
 def mas_env(case: str, scenarios=None, **options):

@@ -104,3 +104,87 @@ def test_benchmark_out_an_existing_file(tmp_path):
     rc, _, err = run_cli("benchmark", "ieee37_3mt_v0", "--policies", "fixed-pss", "--out", f, "--n", "1", "--quiet")
     assert_one_line_error(rc, err, "out:", str(f))
     assert f.read_text() == "keep me\n"
+
+
+# ---------------------------------------------------------------- 2. controller databases
+DATA = ROOT / "dgenv" / "data"
+
+
+def _tampered_db(tmp_path, text_change=None, **entry_change):
+    """A copy of the shipped ieee37_3mt database, with MT1's KS of its first entry set through
+    ``entry_change`` (``KS=...``) or the file's text edited by ``text_change(text)``."""
+    d = json.loads((DATA / "controller_db_ieee37_3mt.json").read_text())
+    first = next(iter(d["entries"].values()))
+    first["gens"]["MT1"].update(entry_change)
+    text = json.dumps(d)
+    if text_change is not None:
+        text = text_change(text)
+    path = tmp_path / "db.json"
+    path.write_text(text)
+    return path
+
+
+def test_the_shipped_databases_load_for_their_case():
+    from agents_reference.mas import SHIPPED_DB
+
+    from dgenv.baselines.controller_db import ControllerDB
+
+    for case, name in SHIPPED_DB.items():
+        db = ControllerDB.load(DATA / name, case=case)
+        assert db.case == case and len(db) > 0
+
+
+@pytest.mark.parametrize("value, match", [("NaN", r"NaN is not a number JSON allows"),
+                                          ("-1e6", r"KS = -1000000.0 is outside its design bounds"),
+                                          ("1e400", r"Infinity|not a finite number")])
+def test_a_database_with_a_bad_gain_is_refused(tmp_path, value, match):
+    from dgenv.baselines.controller_db import ControllerDB
+
+    path = _tampered_db(tmp_path, lambda t: t.replace('"KS": 12345.5', f'"KS": {value}'), KS=12345.5)
+    with pytest.raises(ValueError, match=match):
+        ControllerDB.load(path)
+
+
+def test_database_show_refuses_nan_and_another_case(tmp_path):
+    path = _tampered_db(tmp_path, lambda t: t.replace('"KS": 12345.5', '"KS": NaN'), KS=12345.5)
+    rc, out, err = run_cli("database", "show", path)
+    assert_one_line_error(rc, err, "NaN")
+    assert out == ""
+    good = tmp_path / "good.json"
+    shutil.copy(DATA / "controller_db_ieee37_3mt.json", good)
+    rc, _, err = run_cli("database", "show", good, "--case", "aens")
+    assert_one_line_error(rc, err, "'ieee37_3mt'", "'aens'")
+    rc, out, _ = run_cli("database", "show", good, "--case", "ieee37_3mt")
+    assert rc == 0 and "case ieee37_3mt, 39 classes" in out
+
+
+def test_a_database_relabelled_for_another_case_is_refused(tmp_path):
+    from agents_reference import shipped_database
+
+    from dgenv.baselines.controller_db import ControllerDB
+
+    path = _tampered_db(tmp_path, lambda t: t.replace('"case": "ieee37_3mt"', '"case": "aens"'))
+    with pytest.raises(ValueError, match=r"field 'case' is 'aens', expected a database of case 'ieee37_3mt'"):
+        ControllerDB.load(path, case="ieee37_3mt")
+    assert ControllerDB.load(path).case == "aens"           # no expectation given: loads as labelled
+    assert shipped_database("aens").case == "aens"
+
+
+def test_a_database_with_an_unknown_dg_or_field_is_refused(tmp_path):
+    from dgenv.baselines.controller_db import ControllerDB
+
+    d = json.loads((DATA / "controller_db_ieee37_3mt.json").read_text())
+    first = next(iter(d["entries"].values()))
+    first["gens"]["MT9"] = first["gens"].pop("MT1")
+    path = tmp_path / "db9.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=r"gens\['MT9'\]: DG 'MT9' is not one of the database's DGs \['MT1'"):
+        ControllerDB.load(path)
+    path = _tampered_db(tmp_path, KSS=1.0)
+    with pytest.raises(ValueError, match=r"\.KSS: unknown field"):
+        ControllerDB.load(path)
+
+
+def test_a_missing_database_file_is_one_line(tmp_path):
+    rc, _, err = run_cli("database", "show", tmp_path / "nope.json")
+    assert_one_line_error(rc, err, "nope.json", "does not exist")

@@ -38,6 +38,7 @@ stored for the classes of adjacent lines (sharing a bus, same PST code), up to
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 
@@ -53,6 +54,31 @@ MAX_NEIGHBOUR_SEEDS = 4    # stored settings of adjacent classes seeded at most 
 J_RTOL = 1e-9              # relative: a J this close to the incumbent's is a tie (batched runs differ by round-off)
 SCHEMA_VERSION = 1
 CODES = (0, 1, 2, 3, 4, 5)
+
+
+def _field_bounds() -> dict:
+    """``{field: (lo, hi)}``: the range a stored IEEEST field may take (gains in pu, time
+    constants in s, ``u`` the on/off flag 0-1). The GPSO draws a form-"6" design's KS, T1-T4
+    from :data:`~dgenv.baselines.gpso.PSS_BOUNDS` and its washout TW (stored as T5 and T6) from
+    ``PSS_BOUNDS["TW"]``; a form-"3" design draws GAMMA and SIGMA and stores ``T1 = T3 =
+    sqrt(GAMMA) / SIGMA``, ``T2 = T4 = 1 / (SIGMA sqrt(GAMMA))``, so its time constants span
+    ``sqrt(GAMMA_lo) / SIGMA_hi`` to ``1 / (SIGMA_lo sqrt(GAMMA_lo))``. A field's range is the
+    union of both forms'. An incumbent entry (the case's own settings) is held to the same range."""
+    from .gpso import PSS_BOUNDS
+
+    g_lo, g_hi = PSS_BOUNDS["GAMMA"]
+    s_lo, s_hi = PSS_BOUNDS["SIGMA"]
+    lead = (math.sqrt(g_lo) / s_hi, math.sqrt(g_hi) / s_lo)          # T1 = T3 of form 3, s
+    lag = (1.0 / (s_hi * math.sqrt(g_hi)), 1.0 / (s_lo * math.sqrt(g_lo)))   # T2 = T4 of form 3, s
+    out = {"KS": PSS_BOUNDS["KS"], "T5": PSS_BOUNDS["TW"], "T6": PSS_BOUNDS["TW"], "u": (0.0, 1.0)}
+    for f, form3 in (("T1", lead), ("T3", lead), ("T2", lag), ("T4", lag)):
+        lo, hi = PSS_BOUNDS[f]
+        out[f] = (min(lo, form3[0]), max(hi, form3[1]))
+    return out
+
+
+def _finite_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _key(line, code) -> str:
@@ -118,7 +144,10 @@ class ControllerDB:
             json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
 
     @classmethod
-    def from_dict(cls, d: dict, source: str = "database") -> "ControllerDB":
+    def from_dict(cls, d: dict, source: str = "database", case: str = None) -> "ControllerDB":
+        """The database of a parsed file ``d`` (``source`` names it in errors); ``case``: the case
+        the caller expects (None: any). ``ValueError`` names a bad format, schema, field, entry,
+        a non-finite or out-of-bounds value (:func:`_field_bounds`) and another case."""
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise ValueError(f"{source}: not a dgenv controller database (format = "
                              f"{d.get('format') if isinstance(d, dict) else type(d).__name__!r})")
@@ -135,16 +164,60 @@ class ControllerDB:
                     raise ValueError(f"{source}: entries[{k!r}] has no field {f!r}")
             if _key(e["line"], e["code"]) != k:
                 raise ValueError(f"{source}: entries[{k!r}] does not match its line/code {e['line']}/{e['code']}")
-        return cls(d["case"], entries, d.get("meta"))
+        meta = d.get("meta") or {}
+        if not isinstance(meta, dict):
+            raise ValueError(f"{source}: field 'meta' must be an object, got {type(meta).__name__}")
+        cls._check_values(entries, meta, source)
+        db = cls(d["case"], entries, meta)
+        if case is not None and db.case != case:
+            raise ValueError(f"{source}: field 'case' is {db.case!r}, expected a database of case {case!r}")
+        return db
+
+    @staticmethod
+    def _check_values(entries: dict, meta: dict, source: str) -> None:
+        """Every entry's J finite (or None: nothing feasible) and every stored setting a finite
+        number of a known field inside its range (:func:`_field_bounds`), for a DG of
+        ``meta["gens"]`` when the file lists them; ``ValueError`` names the entry, DG and field."""
+        bounds = _field_bounds()
+        gens = meta.get("gens")
+        known = None if gens is None else {str(g) for g in gens}
+        for k, e in entries.items():
+            if e["J"] is not None and not _finite_number(e["J"]):
+                raise ValueError(f"{source}: entries[{k!r}].J is {e['J']!r}, not a finite number")
+            if not isinstance(e["gens"], dict):
+                raise ValueError(f"{source}: entries[{k!r}].gens must be an object")
+            for g, fields in e["gens"].items():
+                where = f"{source}: entries[{k!r}].gens[{g!r}]"
+                if known is not None and g not in known:
+                    raise ValueError(f"{where}: DG {g!r} is not one of the database's DGs {sorted(known)}")
+                if not isinstance(fields, dict) or not fields:
+                    raise ValueError(f"{where}: must be a non-empty object of IEEEST fields")
+                for f, v in fields.items():
+                    if f not in bounds:
+                        raise ValueError(f"{where}.{f}: unknown field (a setting holds {', '.join(bounds)})")
+                    if not _finite_number(v):
+                        raise ValueError(f"{where}.{f} is {v!r}, not a finite number")
+                    lo, hi = bounds[f]
+                    if not lo <= v <= hi:
+                        raise ValueError(f"{where}.{f} = {v!r} is outside its design bounds [{lo:.4g}, {hi:.4g}]")
 
     @classmethod
-    def load(cls, path) -> "ControllerDB":
-        with open(path) as fh:
+    def load(cls, path, case: str = None) -> "ControllerDB":
+        """Read a database file. ``case``: the case the caller expects (None: any). ``ValueError``
+        names a missing file, a file that is not JSON (NaN and Infinity are refused), a bad
+        format, schema, entry or value (:meth:`from_dict`) and a database of another case."""
+        if not os.path.isfile(path):
+            raise ValueError(f"path: {path} does not exist (a controller database JSON file)")
+
+        def no_constant(name):
+            raise ValueError(f"{path}: not JSON: {name} is not a number JSON allows")
+
+        with open(path, encoding="utf-8") as fh:
             try:
-                d = json.load(fh)
-            except json.JSONDecodeError as exc:
+                d = json.load(fh, parse_constant=no_constant)
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
                 raise ValueError(f"{path}: not JSON ({exc})") from None
-        return cls.from_dict(d, str(path))
+        return cls.from_dict(d, str(path), case=case)
 
 
 def guided_constraints(t_clear: float, speed_band: float = None):
@@ -317,9 +390,7 @@ def build_database(case: str, path, *, lines=None, codes=(0,), gens=None, resume
     if "neighbours" in design_kw:
         raise ValueError("neighbours: build_database finds each class's neighbours itself (seeding='neighbours')")
     if resume and os.path.exists(path):
-        db = ControllerDB.load(path)
-        if db.case != case:
-            raise ValueError(f"{path}: a database of case {db.case}, not {case}")
+        db = ControllerDB.load(path, case=case)
         was = db.meta.get("design", {}).get("min_damping")
         if was != design_kw["min_damping"]:
             raise ValueError(f"{path}: built with min_damping {was!r}, this build asks for "
@@ -350,7 +421,7 @@ def _parse_lines(text):
 
 def cmd_database(args) -> int:
     if args.action == "show":
-        db = ControllerDB.load(args.path)
+        db = ControllerDB.load(args.path, case=args.case)
         print(f"{args.path}: case {db.case}, {len(db)} classes")
         for k in sorted(db.entries):
             e = db.entries[k]
@@ -374,7 +445,7 @@ def add_cli(sub) -> None:
     p = sub.add_parser("database", help="build (GPSO per fault class, resumable) or show a controller database")
     p.add_argument("action", choices=("build", "show"))
     p.add_argument("path", help="database JSON file (written atomically after each class)")
-    p.add_argument("--case", help="case to build for (build)")
+    p.add_argument("--case", help="case to build for (build); show: the case the database must be of")
     p.add_argument("--lines", help="A-B,... fault at the A end (default: every line)")
     p.add_argument("--codes", default="0", help="PST codes, comma separated (default 0)")
     p.add_argument("--gens", help="DGs designed together (default: all)")

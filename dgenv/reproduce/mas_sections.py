@@ -187,7 +187,7 @@ def run_mas_set(set_name: str, case: str, *, arch: str = "modern", swarm: dict =
 
         clf = {a: load_classifier(os.path.join(data_dir, os.path.basename(shipped_path(case, a, arch))))
                for a in agents}
-        base_db = ControllerDB.load(os.path.join(data_dir, SHIPPED_DB[case]))
+        base_db = ControllerDB.load(os.path.join(data_dir, SHIPPED_DB[case]), case=case)
     out = []
     for s in chosen:
         t0 = time.perf_counter()
