@@ -28,10 +28,10 @@ from .reward import RewardWeights, default_weights
 
 _WEIGHTS = tuple(RewardWeights.__dataclass_fields__)
 _OPTIONS = ("scenarios", "action_mode", "settings", "initial_setting", "continuous_bounds", "control_interval",
-            "horizon", "obs_window", "obs_sample_period", "emergency_obs", "allow_reconnect", "allow_disconnect",
-            "isolate", "reconnect_delay", "v_collapse", "t_collapse", "los_deg", "f_limits_hz", "t_freq", "agent_death",
-            "failure_shared", "dt", "num_threads") + _WEIGHTS
-RENDER_MODES = ("rgb_array",)
+            "horizon", "max_cycles", "obs_window", "obs_sample_period", "emergency_obs", "allow_reconnect",
+            "allow_disconnect", "isolate", "reconnect_delay", "v_collapse", "t_collapse", "los_deg", "f_limits_hz",
+            "t_freq", "agent_death", "failure_shared", "dt", "num_threads") + _WEIGHTS
+RENDER_MODES = ("human", "rgb_array")
 RENDER_HISTORY_S = 2.0
 
 
@@ -42,9 +42,40 @@ def make_config(case: str, render_mode=None, **options) -> EnvConfig:
         raise TypeError(f"unknown environment option(s) {unknown}; options: {', '.join(_OPTIONS)}")
     if render_mode is not None and render_mode not in RENDER_MODES:
         raise ValueError(f"render_mode: must be None or one of {RENDER_MODES}, got {render_mode!r}")
+    if "max_cycles" in options:
+        options["horizon"] = cycles_horizon(options.pop("max_cycles"), options)
     weights = default_weights(case, **{k: options.pop(k) for k in _WEIGHTS if k in options})
     scenarios = resolve_scenarios(options.pop("scenarios", None), case)
     return EnvConfig(case=case, scenarios=scenarios, weights=weights, record_buses=render_mode is not None, **options)
+
+
+def cycles_horizon(max_cycles, options: dict):
+    """The horizon (s) of ``max_cycles`` control intervals (PettingZoo's episode-length option).
+
+    ``options`` are the other keyword options: their ``control_interval`` (s, default 0.02)
+    sets the length of a cycle; a ``horizon`` (s) given as well must equal ``max_cycles``
+    control intervals (to 1e-9 relative), else ``ValueError`` naming both. Without one, the
+    horizon is ``max_cycles * control_interval`` rounded to 12 decimals (30 x 0.04 s: 1.2 s).
+    """
+    n = max_cycles
+    if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"max_cycles: must be a positive integer (control intervals), got {n!r}")
+    ci = options.get("control_interval", EnvConfig.control_interval)
+    try:
+        ci = float(ci)
+    except (TypeError, ValueError):
+        return options.get("horizon", EnvConfig.horizon)     # EnvConfig names the bad control_interval
+    if "horizon" not in options:
+        return round(int(n) * ci, 12)
+    horizon = options["horizon"]
+    try:
+        k = float(horizon) / ci
+    except (TypeError, ValueError, ZeroDivisionError):
+        return horizon                                          # EnvConfig names the bad value
+    if abs(k - int(n)) > 1e-9 * max(1.0, k):
+        raise ValueError(f"max_cycles ({int(n)}) and horizon ({horizon} s) disagree: horizon / control_interval "
+                         f"({ci} s) = {k:g} cycles; give one of them, or both consistent")
+    return horizon
 
 
 def pick(scenarios, rng) -> object:
@@ -111,12 +142,15 @@ class DGParallelEnv(ParallelEnv):
     ----------
     case : str
         The case (fixed by the per-case subclasses).
-    render_mode : None or "rgb_array"
-        ``rgb_array``: :meth:`render` returns the one-line diagram with recent trajectories.
+    render_mode : None, "rgb_array" or "human"
+        ``rgb_array``: :meth:`render` returns the one-line diagram with recent trajectories;
+        ``human``: the same frame is shown in a matplotlib window at every reset and step
+        (headless: drawn, not shown), and :meth:`render` returns None.
     **options
         ``scenarios``, ``action_mode`` ("discrete" or "continuous"), ``settings``,
         ``initial_setting``, ``continuous_bounds``, ``control_interval`` (s, 0.02),
-        ``horizon`` (s, 5.0), ``obs_window`` (5), ``obs_sample_period`` (s), ``emergency_obs``,
+        ``horizon`` (s, 5.0) or ``max_cycles`` (control intervals, 250), ``obs_window`` (5),
+        ``obs_sample_period`` (s), ``emergency_obs``,
         ``allow_reconnect``, ``allow_disconnect`` (True; False: settings only, no DG
         disconnects), ``reconnect_delay`` (s, 0.1), the reward weights ``w_speed``,
         ``w_disconnect``, ``w_offline``, ``w_voltage``, ``w_instability``, ``v_collapse`` (pu),
@@ -148,6 +182,8 @@ class DGParallelEnv(ParallelEnv):
         self._history = deque(maxlen=max(2, int(round(RENDER_HISTORY_S / self.cfg.control_interval)) + 1))
         self._act = self._action_buffer()
         self.last_result = None
+        self._frame = 0                 # frames remembered (reset and steps); human mode shows each once
+        self._shown = -1
 
     def _make_core(self, case, render_mode, options):
         """``(config, core)`` of this environment from its keyword options."""
@@ -224,6 +260,8 @@ class DGParallelEnv(ParallelEnv):
         local = self.core.local_obs()
         obs = {a: local[0, i, :self._size[i]] for i, a in enumerate(self.agents)}
         infos = dict(zip(self.agents, self.core.infos(0)))
+        if self.render_mode == "human":
+            self.render()
         return obs, infos
 
     def step(self, actions):
@@ -255,6 +293,8 @@ class DGParallelEnv(ParallelEnv):
             rew[a], term[a], trunc[a], infos[a] = r[i], te[i], tr[i], every[i]
         alive = core.alive[0].tolist()
         self.agents = [a for a in live if alive[self._index[a]]]
+        if self.render_mode == "human":
+            self.render()
         return obs, rew, term, trunc, infos
 
     def state(self) -> np.ndarray:
@@ -266,11 +306,15 @@ class DGParallelEnv(ParallelEnv):
         if self.render_mode is None:
             return
         c = self.core
+        self._frame += 1
         self._history.append((float(c.steps[0] * self.cfg.control_interval), c.win[0, :, 0, -1].copy(),
                               c.win[0, :, 1, -1].copy(), c.connected[0].copy()))
 
     def render(self):
-        """The one-line diagram and recent trajectories as an RGB array (``render_mode="rgb_array"``)."""
+        """The one-line diagram and recent trajectories (``docs/environments.md``, "Rendering"):
+        ``render_mode="rgb_array"``: an RGB array ``(360, 720, 3)`` uint8; ``"human"``: the same
+        frame shown in a matplotlib window (drawn at every reset and step already; headless:
+        drawn, not shown), returning None."""
         if self.render_mode is None:
             import gymnasium
 
@@ -278,9 +322,16 @@ class DGParallelEnv(ParallelEnv):
             return None
         if self.core.scenario[0] is None:
             raise RuntimeError("render: call reset() first")
-        from .render import render_frame
+        from .render import render_frame, show_frame
 
-        return render_frame(self.core, 0, list(self._history), title=self.metadata["name"])
+        if self.render_mode == "human" and self._shown == self._frame:
+            return None
+        frame = render_frame(self.core, 0, list(self._history), title=self.metadata["name"])
+        if self.render_mode == "rgb_array":
+            return frame
+        show_frame(self.core, frame, self.metadata["render_fps"])
+        self._shown = self._frame
+        return None
 
     def close(self):
         from .render import close_figures

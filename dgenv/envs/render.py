@@ -1,4 +1,4 @@
-"""``render_mode="rgb_array"``: the one-line diagram of the case with the recent trajectories.
+"""Rendering: the one-line diagram of the case with the recent trajectories.
 
 Left: the network, laid out as a tree grown from the infinite bus (or, without one, from the
 first machine's bus): the depth of a bus is its x position, leaves are stacked in depth-first
@@ -9,9 +9,19 @@ disconnected) labelled with its agent id. Right: the agents' terminal voltages a
 deviations over the last 2 s. Drawn with matplotlib's Agg backend into an RGB array (height
 360, width 720 pixels); the figure is built once per environment and only its data change
 from frame to frame.
+
+``render_mode="rgb_array"`` returns that array; ``render_mode="human"`` shows it in a
+matplotlib window (:func:`show_frame`: one pyplot figure per environment, the image updated
+in place, ``1 / render_fps`` s of event loop per frame). Headless, that is on Linux without
+``DISPLAY`` or ``WAYLAND_DISPLAY``, or when pyplot's backend is non-interactive
+(``MPLBACKEND=Agg``, or matplotlib's own fallback to Agg), no window is opened: the frame is
+drawn and not shown, without error or warning.
 """
 
 from __future__ import annotations
+
+import os
+import sys
 
 import numpy as np
 
@@ -136,9 +146,72 @@ def render_frame(core, slot: int, history: list, title: str = "") -> np.ndarray:
     return scene.draw(core, slot, history)
 
 
+def headless() -> bool:
+    """True when no window can be shown: Linux without ``DISPLAY`` and ``WAYLAND_DISPLAY``."""
+    return sys.platform.startswith("linux") and not os.environ.get("DISPLAY") \
+        and not os.environ.get("WAYLAND_DISPLAY")
+
+
+def interactive_backend() -> bool:
+    """True when pyplot's backend (resolved now, matplotlib's headless fallback included) can show windows."""
+    import matplotlib
+    import matplotlib.pyplot  # noqa: F401  (resolves the backend)
+    from matplotlib.backends import BackendFilter, backend_registry
+
+    return matplotlib.get_backend().lower() not in backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE)
+
+
+def can_show() -> bool:
+    """Whether ``render_mode="human"`` opens a window here (module docstring)."""
+    return not headless() and interactive_backend()
+
+
+class _Window:
+    """The pyplot window of ``render_mode="human"``: one image, updated in place."""
+
+    def __init__(self, frame: np.ndarray):
+        import matplotlib.pyplot as plt
+
+        h, w = frame.shape[:2]
+        self.fig = plt.figure(figsize=(w / DPI, h / DPI), dpi=DPI)
+        ax = self.fig.add_axes((0.0, 0.0, 1.0, 1.0))
+        ax.set_axis_off()
+        self.image = ax.imshow(frame, interpolation="nearest")
+        self.interactive = interactive_backend()
+        if self.interactive:
+            plt.show(block=False)
+
+    def show(self, frame: np.ndarray, fps: float) -> None:
+        """Display ``frame`` and run the window's event loop for ``1 / fps`` s."""
+        self.image.set_data(frame)
+        if self.interactive:
+            self.fig.canvas.draw_idle()
+            self.fig.canvas.start_event_loop(1.0 / fps)
+        else:
+            self.fig.canvas.draw()
+
+
+def show_frame(core, frame: np.ndarray, fps: float) -> None:
+    """Show ``frame`` (an RGB array of :func:`render_frame`) in ``core``'s window, opened at the
+    first call when :func:`can_show` (else nothing is shown)."""
+    window = getattr(core, "_render_window", None)
+    if window is None:
+        if not can_show():
+            return
+        window = core._render_window = _Window(frame)
+    window.show(frame, fps)
+
+
 def close_figures(env) -> None:
-    """Drop the figure an environment rendered into (if any)."""
+    """Drop the figure an environment rendered into and close its window (if any)."""
     core = getattr(env, "core", None)
-    if core is not None and getattr(core, "_render_scene", None) is not None:
+    if core is None:
+        return
+    if getattr(core, "_render_scene", None) is not None:
         core._render_scene.fig.clear()
         core._render_scene = None
+    if getattr(core, "_render_window", None) is not None:
+        import matplotlib.pyplot as plt
+
+        plt.close(core._render_window.fig)
+        core._render_window = None

@@ -9,10 +9,24 @@ there), followed by compiled bookkeeping over the batch.
 
 Autoreset: ``AutoresetMode.NEXT_STEP`` (Gymnasium's default): the step after an environment's
 episode ended resets it (its action is ignored) and returns the first observation of the new
-episode with reward 0 and ``terminated = truncated = False``. Scenarios are drawn from one
-``numpy`` Generator seeded by ``reset(seed=...)`` (an int seeds the whole vector; a list of
-ints is accepted and only its first entry is used), so the same seed replays the same
-scenario sequence.
+episode with reward 0 and ``terminated = truncated = False``.
+
+Seeds (``reset(seed=...)``): an int seeds one ``numpy`` Generator for the whole vector, which
+draws one uniform number per episode start, the ``num_envs`` first episodes in slot order, then
+each autoreset wave in slot order (so the same int replays the same scenario sequence). A list
+of ``num_envs`` seeds (Gymnasium's per-sub-environment form) gives every slot a Generator of
+its own, ``default_rng(seed[i])``, from which slot ``i`` draws its own episodes: its scenario
+sequence is then that of ``CentralisedEnv.reset(seed=seed[i])`` followed by ``reset()``s,
+whatever the other slots do. A ``None`` entry keeps slot ``i``'s own Generator (fresh entropy
+if it has none). ``reset()`` continues the Generator(s) in force.
+
+``max_episode_steps`` (as ``gym.make_vec(..., max_episode_steps=N)`` passes it): an episode is
+truncated after that many steps, as Gymnasium's ``TimeLimit`` would (``truncated`` True at the
+``N``-th step even when ``terminated`` is too; the horizon, observations and rewards are
+unchanged).
+
+``call`` / ``get_attr`` / ``set_attr``: Gymnasium's semantics (a tuple of one value per
+sub-environment; callables are called), over the attributes listed in :meth:`DGVectorEnv.call`.
 
 ``info`` holds, per key, an array over the environments (and ``"_key"`` all True, Gymnasium's
 convention): ``j_lca``, ``les``, ``connected``, ``setting``, ``outside_envelope_s``,
@@ -34,15 +48,24 @@ from .dg_parallel import make_config
 class DGVectorEnv(VectorEnv):
     """``num_envs`` centralised episodes of ``case`` advanced together (module docstring).
 
-    Parameters: ``case``, ``num_envs`` (default 64) and the keyword options of
+    Parameters: ``case``, ``num_envs`` (default 64), ``max_episode_steps`` (None, or the
+    steps, i.e. control intervals, after which an episode is truncated) and the keyword options of
     :class:`~dgenv.envs.dg_parallel.DGParallelEnv` (no rendering).
     """
 
+    SHARED_ATTRS = ("observation_space", "action_space", "render_mode", "scenarios", "agents", "cfg")
+    SLOT_ATTRS = ("scenario", "np_random", "action_masks")
+
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, case: str, num_envs: int = 64, render_mode=None, **options):
+    def __init__(self, case: str, num_envs: int = 64, render_mode=None, max_episode_steps=None, **options):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs: must be a positive integer, got {num_envs!r}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, (bool, np.bool_))
+                                              or not isinstance(max_episode_steps, (int, np.integer))
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps: must be None or a positive integer (steps), got {max_episode_steps!r}")
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         if render_mode is not None:
             raise ValueError("render_mode: the vector environment does not render; render a CentralisedEnv")
         self.num_envs = int(num_envs)
@@ -53,6 +76,8 @@ class DGVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.agents = list(self.core.agents)
         self._rng = None
+        self._rngs = None               # per-slot Generators after reset(seed=[...]), else None
+        self._slot_attrs = {}           # set_attr's other names: {name: tuple over the slots}
         self._prev_done = np.zeros(self.num_envs, dtype=bool)
         self._started = False
         c = self.core
@@ -73,24 +98,43 @@ class DGVectorEnv(VectorEnv):
     def _joint_spaces(self):
         return joint_spaces(self.core)
 
-    def _draw(self, k: int) -> list:
+    def _draw(self, slots) -> list:
+        """One scenario per slot of ``slots``: one uniform number each, from the vector's
+        Generator (in slot order) or from each slot's own (module docstring)."""
         scn = self.cfg.scenarios
-        u = self._rng.random(k)
+        u = self._rng.random(len(slots)) if self._rngs is None else [self._rngs[b].random() for b in slots]
         return [scn[min(len(scn) - 1, int(np.floor(x * len(scn))))] for x in u]
 
-    def reset(self, *, seed=None, options=None):
-        if isinstance(seed, (list, tuple)):
-            seed = seed[0] if seed else None
-        if seed is not None:
+    def _seed(self, seed) -> None:
+        """Seed the scenario draws from ``reset(seed=...)`` (module docstring)."""
+        N = self.num_envs
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = list(seed)
+            if len(seeds) != N:
+                raise ValueError(f"seed: a list of {len(seeds)} seeds for num_envs={N}; give one per "
+                                 f"sub-environment (or None) or a single int")
+            for i, s in enumerate(seeds):
+                if s is not None and (isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer))
+                                      or s < 0):
+                    raise ValueError(f"seed[{i}]: must be None or a non-negative integer, got {s!r}")
+            old = self._rngs or [None] * N
+            self._rngs = [np.random.default_rng(s) if s is not None
+                          else old[i] if old[i] is not None else np.random.default_rng() for i, s in enumerate(seeds)]
+            self._rng = None
+        elif seed is not None:
             self._rng = np.random.default_rng(seed)
-        elif self._rng is None:
+            self._rngs = None
+        elif self._rng is None and self._rngs is None:
             self._rng = np.random.default_rng()
+
+    def reset(self, *, seed=None, options=None):
+        self._seed(seed)
         if options and "scenario" in options:
             from .dg_parallel import find
 
             scns = [find(self.cfg.scenarios, options["scenario"])] * self.num_envs
         else:
-            scns = self._draw(self.num_envs)
+            scns = self._draw(range(self.num_envs))
         self.core.reset_slots(range(self.num_envs), scns)
         self._prev_done[:] = False
         self._started = True
@@ -134,7 +178,7 @@ class DGVectorEnv(VectorEnv):
         run = np.flatnonzero(~self._prev_done)
         res = c.step(run, act) if run.size else None
         if redo.size:                   # reset after the others advanced: a new episode starts now
-            c.reset_slots(redo, self._draw(redo.size))
+            c.reset_slots(redo, self._draw(redo))
         N = self.num_envs
         reward = np.zeros(N, dtype=np.float64)
         terminated = np.zeros(N, dtype=bool)
@@ -148,6 +192,8 @@ class DGVectorEnv(VectorEnv):
             invalid, outside = res.invalid, res.outside
         else:
             invalid, outside = np.zeros((N, c.A), dtype=bool), np.zeros((N, c.A))
+        if self.max_episode_steps is not None:      # TimeLimit (just reset slots have 0 steps)
+            truncated |= c.steps >= self.max_episode_steps
         self._prev_done = terminated | truncated
         return c.state_obs(), reward, terminated, truncated, self._info(invalid, outside, reward)
 
@@ -163,6 +209,83 @@ class DGVectorEnv(VectorEnv):
         ones = np.ones(N, dtype=bool)
         info.update({f"_{k}": ones for k in list(info)})
         return info
+
+    # ---------------- Gymnasium's sub-environment access ----------------
+    def _slot_mask(self, b: int) -> np.ndarray:
+        """Slot ``b``'s legal actions (``CentralisedEnv.action_masks``: bool ``A * n_actions``)."""
+        if not self.core.discrete:
+            raise ValueError("action_masks: only the discrete action mode has masks")
+        return self.core.flat_masks()[b].reshape(-1).astype(bool)
+
+    def _values(self, name: str) -> tuple:
+        """The ``num_envs`` values of ``name`` (see :meth:`call`)."""
+        N = self.num_envs
+        if name in self.SHARED_ATTRS:
+            shared = {"observation_space": self.single_observation_space, "action_space": self.single_action_space,
+                      "render_mode": self.render_mode, "scenarios": self.cfg.scenarios, "agents": self.agents,
+                      "cfg": self.cfg}
+            return (shared[name],) * N
+        if name == "scenario":
+            return tuple(self.core.scenario[:N])
+        if name == "np_random":
+            if self._rngs is None and self._rng is None:
+                self._rng = np.random.default_rng()
+            return tuple(self._rngs) if self._rngs is not None else (self._rng,) * N
+        if name == "action_masks":
+            return tuple((lambda b=b: self._slot_mask(b)) for b in range(N))
+        if name in self._slot_attrs:
+            return self._slot_attrs[name]
+        raise AttributeError(f"{name!r}: not an attribute of the sub-environments (per slot: "
+                             f"{', '.join(self.SLOT_ATTRS)}; shared: {', '.join(self.SHARED_ATTRS)}; "
+                             f"or a name given to set_attr)")
+
+    def call(self, name: str, *args, **kwargs) -> tuple:
+        """Gymnasium's ``VectorEnv.call``: a tuple of one value per sub-environment (slot), the
+        attribute ``name`` of each, called with ``args``/``kwargs`` where callable.
+
+        Per slot: ``scenario`` (the episode's Scenario; None before the first reset),
+        ``np_random`` (the Generator the slot's scenarios are drawn from: the vector's one for
+        every slot after ``reset(seed=int)``, the slot's own after ``reset(seed=[...])``),
+        ``action_masks`` (a method: the slot's mask as ``CentralisedEnv.action_masks()``,
+        discrete mode); shared (the same value in every slot): ``observation_space``,
+        ``action_space`` (the single spaces), ``render_mode``, ``scenarios``, ``agents``, ``cfg``;
+        and any name given to :meth:`set_attr`. Others raise ``AttributeError`` naming them.
+        """
+        return tuple(v(*args, **kwargs) if callable(v) else v for v in self._values(name))
+
+    def get_attr(self, name: str) -> tuple:
+        """Gymnasium's ``VectorEnv.get_attr``: :meth:`call` of ``name`` without arguments."""
+        return self.call(name)
+
+    def set_attr(self, name: str, values) -> None:
+        """Gymnasium's ``VectorEnv.set_attr``: ``values`` a list or tuple of ``num_envs`` values
+        (one per slot), or one value for every slot.
+
+        ``np_random``: ``numpy.random.Generator`` s, one per slot (the same object for every
+        slot shares one), from which each slot then draws its scenarios (at autoreset and at
+        ``reset()`` without a seed). Other names not read-only (:meth:`call`'s list) and not
+        environment options are stored per slot and read back by :meth:`get_attr`; they
+        change nothing in the simulation. Read-only names and options raise ``AttributeError``.
+        """
+        from .dg_parallel import _OPTIONS
+
+        N = self.num_envs
+        vals = list(values) if isinstance(values, (list, tuple)) else [values] * N
+        if len(vals) != N:
+            raise ValueError(f"set_attr({name!r}): {len(vals)} values for num_envs={N}; give one per "
+                             f"sub-environment or a single value")
+        if name == "np_random":
+            bad = [i for i, g in enumerate(vals) if not isinstance(g, np.random.Generator)]
+            if bad:
+                raise ValueError(f"set_attr('np_random'): value {bad[0]} is a {type(vals[bad[0]]).__name__}, "
+                                 f"not a numpy.random.Generator")
+            self._rngs, self._rng = vals, None
+            return
+        if name in self.SHARED_ATTRS or name in self.SLOT_ATTRS:
+            raise AttributeError(f"set_attr: {name!r} is read-only")
+        if name in _OPTIONS or name in ("max_episode_steps", "num_envs"):
+            raise AttributeError(f"set_attr: {name!r} is an environment option, fixed at construction")
+        self._slot_attrs[name] = tuple(vals)
 
     def close_extras(self, **kwargs):
         self.core.sims.clear()
