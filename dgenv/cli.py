@@ -9,6 +9,12 @@ import json
 import sys
 
 
+SIMULATE_EXIT_CODES = """exit codes: 0 the run is stable (every machine in step; an island's frequency
+within 1 +- 0.05 pu); 3 it is not (loss of synchronism, island frequency outside the band) or the
+engine stopped it (rotor speed out of range, non-finite state); 2 the arguments or the case were
+refused (one line on stderr, nothing written); 130 interrupted (Ctrl-C)."""
+
+
 def _bus_id(text: str):
     text = text.strip()
     try:
@@ -52,6 +58,35 @@ def build_fault_events(net, fault, t_fault, t_clear, mode, r=0.0, x=0.0, code=0)
     return pst_disturbance(net, code, where[0], where[1], t_fault, t_clear, mode, r, x)
 
 
+def run_verdict(sim, traj, scenario: int = 0) -> tuple:
+    """``(text, stable)``: the transient-stability verdict of one simulated scenario
+    (:func:`dgenv.metrics.verdict`) in words, with the frequency (Hz) of every island that has
+    no infinite bus (unless the whole case is one such island), from its machines' mean speed at
+    the end of the run."""
+    import numpy as np
+
+    from .metrics import islands, verdict
+
+    v = verdict(sim, traj, scenario)
+    if v["verdict"] == "diverged":
+        return v["detail"] if v["detail"].startswith("stopped") else f"stopped: {v['detail']}", False
+    system = sim.system
+    parts = []
+    found = islands(sim, scenario)
+    for isl in found:
+        if isl["infinite_bus"] or not isl["machines"] or (len(found) == 1 and not len(system.infinite_bus)):
+            continue
+        w = traj.omega[scenario, -1, isl["machines"]]
+        names = ", ".join(str(system.gen_ids[g]) for g in isl["machines"])
+        parts.append(f"{names} at {float(np.mean(w)) * system.case.freq:.2f} Hz")
+    islanded = f"islanded: {'; '.join(parts)}" if parts else ""
+    if v["verdict"] == "stable":
+        return (f"{islanded}, in step, frequency within 1 +- 0.05 pu" if islanded else "stable"), True
+    if v["verdict"] == "frequency":
+        return f"unstable: {islanded}, frequency outside 1 +- 0.05 pu", False
+    return f"unstable: {v['verdict']}, {v['detail']}" + (f" ({islanded})" if islanded else ""), False
+
+
 def cmd_simulate(args) -> int:
     from .cases import load_case
     from .cases.transform import scale_loads
@@ -77,7 +112,8 @@ def cmd_simulate(args) -> int:
     sim.add_events(events)
     traj = sim.run(args.t_end)
     traj.to_csv(args.out)
-    print(f"{case.name}: {sim.status_text(0)}; wrote {args.out} ({len(traj.t)} rows)")
+    text, stable = run_verdict(sim, traj)
+    print(f"{case.name}: {text}; wrote {args.out} ({len(traj.t)} rows)")
     if args.plot:
         kind, where = args.fault
         bus = where if kind == "bus" else where[0]
@@ -85,7 +121,7 @@ def cmd_simulate(args) -> int:
                  f"{args.t_fault:g}-{args.t_clear:g} s, clear mode {args.clear_mode}")
         plot_trajectory(traj, args.plot, title=title, buses=(bus,))
         print(f"wrote {args.plot}")
-    return 0 if sim.status[0] == 0 else 3
+    return 0 if stable else 3
 
 
 def cmd_case(args) -> int:
@@ -182,7 +218,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="dgenv", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("simulate", help="simulate a fault on a case, write CSV (and a plot)")
+    p = sub.add_parser("simulate", help="simulate a fault on a case, write CSV (and a plot)",
+                       epilog=SIMULATE_EXIT_CODES)
     p.add_argument("case", help="shipped case name or path to a case JSON file")
     p.add_argument("--fault", required=True, type=_parse_fault, help="bus=N or line=A-B (fault at the A end)")
     p.add_argument("--t-fault", type=float, required=True, help="fault time, s")

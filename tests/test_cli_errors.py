@@ -57,3 +57,16 @@ def test_environment_dt_above_the_limit_is_refused():
     with pytest.raises(ValueError, match=r"dt: 0\.04 s is above .*ieee37_3mt"):
         env = make_parallel("ieee37_3mt", dt=0.04, control_interval=0.04, obs_sample_period=0.04, horizon=4.0)
         env.reset(seed=0)
+
+
+def test_simulate_prints_the_verdict_and_exits_by_it(tmp_path):
+    rc, out, err = dgenv(*WSCC, "--out", "s.csv", cwd=tmp_path)
+    assert rc == 0 and "wscc9: stable;" in out, (out, err)
+    # the trip of line 4-5 islands MT1 and MT2 from the grid: their frequency falls out of the band
+    rc, out, err = dgenv("simulate", "ieee37_3mt", "--fault", "line=4-5", "--t-fault", "0.1", "--t-clear", "0.2",
+                         "--t-end", "6", "--out", "i.csv", cwd=tmp_path)
+    assert rc == 3, (out, err)
+    assert "unstable: islanded: MT1, MT2 at 53." in out and "Hz" in out
+    assert "Traceback" not in err
+    rc, out, _ = dgenv("simulate", "--help")
+    assert rc == 0 and "exit codes: 0" in out and "3 it is not" in out
