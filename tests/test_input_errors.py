@@ -188,3 +188,20 @@ def test_a_database_with_an_unknown_dg_or_field_is_refused(tmp_path):
 def test_a_missing_database_file_is_one_line(tmp_path):
     rc, _, err = run_cli("database", "show", tmp_path / "nope.json")
     assert_one_line_error(rc, err, "nope.json", "does not exist")
+
+
+# ---------------------------------------------------------------- 3. play
+def test_play_refuses_a_suffix_other_than_gif(tmp_path):
+    rc, out, err = run_cli("play", "ieee37_3mt_v0", "--out", tmp_path / "p.png")
+    assert_one_line_error(rc, err, "p.png", ".gif", ".png")
+    assert out == "" and list(tmp_path.iterdir()) == []
+
+
+def test_play_creates_folders_and_reports_the_final_verdict(tmp_path):
+    gif = tmp_path / "a" / "b" / "episode.gif"
+    rc, out, err = run_cli("play", "ieee37_3mt_v0", "--policy", "random", "--seed", "0", "--every", "50",
+                           "--out", gif)
+    assert rc == 0, err
+    assert gif.read_bytes()[:4] == b"GIF8"
+    assert "13 steps, all DGs disconnected;" in out          # the episode ended early: not "running"
+    assert [p.name for p in gif.parent.iterdir()] == ["episode.gif"]

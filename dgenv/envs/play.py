@@ -81,13 +81,21 @@ def play(env_name: str, policy: str = "keep", scenario=None, out: str = "episode
          every: int = 5, fps: float = 10.0, **env_options) -> dict:
     """Run one episode of ``env_name`` under ``policy`` and write it to the GIF ``out``.
 
-    Returns a summary: the scenario id, steps, frames, verdict, each agent's return and J_LCA.
-    ``env_options`` go to the environment (e.g. ``action_mode="continuous"``).
+    Returns a summary: the scenario id, steps, frames, the episode's final verdict (that of the
+    episode core at its end, the one the last frame shows), each agent's return and J_LCA.
+    ``env_options`` go to the environment (e.g. ``action_mode="continuous"``). ``out`` must end
+    in ``.gif`` (``ValueError`` otherwise, before the episode runs); missing parent folders are
+    created.
     """
     from PIL import Image
 
     from . import make_parallel
 
+    if not str(out).lower().endswith(".gif"):
+        suffix = os.path.splitext(str(out))[1] or "no suffix"
+        raise ValueError(f"out: {out} must be a .gif file (play writes an animated GIF), got {suffix}")
+    if os.path.isdir(out):
+        raise ValueError(f"out: {out} is a directory; give the GIF file to write")
     if not isinstance(every, int) or every < 1:
         raise ValueError(f"every: must be a positive integer, got {every!r}")
     if not fps > 0:
@@ -111,7 +119,9 @@ def play(env_name: str, policy: str = "keep", scenario=None, out: str = "episode
         if steps % every == 0 or not env.agents:
             frames.append(env.render())
     images = [Image.fromarray(f) for f in frames]
+    verdict = str(env.core.verdict[0])
     directory = os.path.dirname(os.path.abspath(out)) or "."
+    os.makedirs(directory, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=directory, suffix=".gif.tmp")
     os.close(fd)
     try:
@@ -123,9 +133,8 @@ def play(env_name: str, policy: str = "keep", scenario=None, out: str = "episode
         raise
     finally:
         env.close()
-    any_info = next(iter(last.values()))
     return {"env": env.metadata["name"], "scenario": env.scenario.id, "policy": policy, "steps": steps,
-            "frames": len(frames), "verdict": any_info["verdict"], "returns": returns,
+            "frames": len(frames), "verdict": verdict, "returns": returns,
             "j_lca": {a: last[a]["j_lca"] for a in env.possible_agents}, "out": out}
 
 
@@ -145,7 +154,7 @@ def add_cli(subparsers) -> None:
     p.add_argument("env", help="environment: case, PettingZoo module or Gymnasium id (e.g. ieee37_3mt_v0)")
     p.add_argument("--policy", default="keep", help="keep, random, setting:K or MODULE:CALLABLE (default keep)")
     p.add_argument("--scenario", default=None, help="scenario id or index in the environment's list")
-    p.add_argument("--out", required=True, help="GIF file to write")
+    p.add_argument("--out", required=True, help="GIF file to write (.gif; missing folders are created)")
     p.add_argument("--seed", type=int, default=0, help="seed of the scenario draw and the random policy")
     p.add_argument("--every", type=int, default=5, help="draw a frame every this many control intervals")
     p.add_argument("--fps", type=float, default=10.0, help="GIF frames per second")
