@@ -279,3 +279,19 @@ def test_the_documented_supersuit_seeding_snippet():
     with pytest.raises(AttributeError, match="seed"):
         vec.reset(seed=0)                                # why the snippet goes through vec.venv
     vec.close()
+
+
+# ---------------- 7. the rendered frame's layout ----------------
+@pytest.mark.parametrize("mod", [ieee37_3mt_v0, aens_v1], ids=name)
+def test_colourbar_labels_clear_the_traces_axis_labels(mod):
+    env = mod.parallel_env(render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step({a: env.action_space(a).sample() * 0 for a in env.agents})
+    assert env.render().shape == (360, 720, 3)
+    scene = env.core._render_scene
+    renderer = scene.fig.canvas.get_renderer()
+    bar = scene.cbar.ax.get_tightbbox(renderer)                   # the bar with its tick labels
+    for ax in (scene.av, scene.aw):                                # the traces with their y labels
+        assert bar.x1 < ax.get_tightbbox(renderer).x0
+    assert scene.fig.get_figwidth() * scene.fig.dpi >= ax.get_tightbbox(renderer).x1   # inside the frame

@@ -73,9 +73,12 @@ class _Scene:
         self.pos = pos = tree_layout(system)
         self.fig = fig = Figure(figsize=FIG_SIZE, dpi=DPI)
         FigureCanvasAgg(fig)
-        gs = fig.add_gridspec(2, 2, width_ratios=(1.6, 1.0), hspace=0.35, left=0.02, right=0.97, top=0.88,
-                              bottom=0.1)
-        ax = fig.add_subplot(gs[:, 0])
+        # the diagram and its colourbar on the left, the traces on the right, with room between
+        # them for the colourbar's tick labels and the traces' y-axis labels
+        left = fig.add_gridspec(1, 2, width_ratios=(1.0, 0.035), wspace=0.02, left=0.02, right=0.575, top=0.88,
+                                bottom=0.11)
+        right = fig.add_gridspec(2, 1, hspace=0.35, left=0.675, right=0.98, top=0.88, bottom=0.11)
+        ax = fig.add_subplot(left[0, 0])
         self.lines = [ax.plot(pos[[f, t], 0], pos[[f, t], 1], color="0.2", lw=1.2, zorder=1)[0]
                       for f, t in zip(net.line_from, net.line_to)]
         norm = colors.Normalize(*V_RANGE)
@@ -90,11 +93,12 @@ class _Scene:
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_title("bus voltage (pu)", fontsize=9)
-        fig.colorbar(self.buses, ax=ax, fraction=0.04, pad=0.01)
+        self.cbar = fig.colorbar(self.buses, cax=fig.add_subplot(left[0, 1]))
+        self.cbar.ax.tick_params(labelsize=7)
         self.title = fig.suptitle("", fontsize=9)
         self.name = title
-        self.av = fig.add_subplot(gs[0, 1])
-        self.aw = fig.add_subplot(gs[1, 1])
+        self.av = fig.add_subplot(right[0, 0])
+        self.aw = fig.add_subplot(right[1, 0], sharex=self.av)
         self.vt = [self.av.plot([], [], lw=1.2, label=a)[0] for a in core.agents]
         self.dw = [self.aw.plot([], [], lw=1.2, label=a)[0] for a in core.agents]
         self.av.set_ylabel("Vt (pu)", fontsize=8)
@@ -103,6 +107,7 @@ class _Scene:
         for axx in (self.av, self.aw):
             axx.tick_params(labelsize=7)
             axx.grid(alpha=0.3)
+        self.av.tick_params(labelbottom=False)
         self.av.legend(fontsize=7, loc="lower right")
 
     def draw(self, core, slot: int, history: list) -> np.ndarray:
