@@ -87,19 +87,57 @@ def run_verdict(sim, traj, scenario: int = 0) -> tuple:
     return f"unstable: {v['verdict']}, {v['detail']}" + (f" ({islanded})" if islanded else ""), False
 
 
+SIMULATE_PIECE_S = 2.0    # s of simulated time per kernel call of ``dgenv simulate``
+
+
+def _finite(option: str, value: float) -> float:
+    """``value`` if it is a finite number, else a ValueError naming ``option``."""
+    import math
+
+    if not math.isfinite(value):
+        raise ValueError(f"{option}: must be a finite number, got {value}")
+    return value
+
+
+def _output_file(option: str, path) -> None:
+    """Refuse an output ``path`` that is a directory (parent folders are created on writing)."""
+    import os
+
+    if path and os.path.isdir(path):
+        raise ValueError(f"{option} {path}: is a directory; give a file name")
+
+
 def cmd_simulate(args) -> int:
     from .cases import load_case
     from .cases.transform import scale_loads
-    from .sim.engine import Simulator
+    from .sim.engine import Simulator, available_memory
     from .sim.plotting import plot_trajectory
+    from .sim.powerflow import PowerFlowError
 
-    case = load_case(args.case)
-    if args.load_scale != 1.0:
-        case = scale_loads(case, args.load_scale)
+    for opt in ("t_fault", "t_clear", "t_end", "fault_r", "fault_x", "load_scale"):
+        _finite("--" + opt.replace("_", "-"), getattr(args, opt))
+    if args.dt is not None:
+        _finite("--dt", args.dt)
+    if not args.load_scale > 0:
+        raise ValueError(f"--load-scale: must be > 0, got {args.load_scale:g}")
+    _output_file("--out", args.out)
+    _output_file("--plot", args.plot)
     if not 0 <= args.t_fault < args.t_clear < args.t_end:
         raise ValueError(f"times must satisfy 0 <= --t-fault ({args.t_fault}) < --t-clear ({args.t_clear}) "
                          f"< --t-end ({args.t_end})")
-    sim = Simulator(case, dt=args.dt)
+    case = load_case(args.case)
+    try:
+        if args.load_scale != 1.0:
+            case = scale_loads(case, args.load_scale)
+        sim = Simulator(case, dt=args.dt)
+    except PowerFlowError as exc:
+        scaled = f"--load-scale {args.load_scale:g}: " if args.load_scale != 1.0 else ""
+        raise ValueError(f"{scaled}{exc}") from None
+    # the records, their concatenation and the CSV table each hold the whole run
+    need, avail = 3 * sim.record_bytes(args.t_end), available_memory()
+    if need > avail:
+        raise ValueError(f"--t-end {args.t_end:g}: {round(args.t_end / sim.dt)} steps of {sim.dt:g} s need about "
+                         f"{need / 2**30:.1f} GiB of memory, {avail / 2**30:.1f} GiB is available")
     if args.design:
         from .baselines.gpso import apply_settings, load_design
 
@@ -110,7 +148,13 @@ def cmd_simulate(args) -> int:
     events = build_fault_events(sim.system.net, args.fault, args.t_fault, args.t_clear, args.clear_mode,
                                 args.fault_r, args.fault_x, args.code)
     sim.add_events(events)
-    traj = sim.run(args.t_end)
+    total, piece = round(args.t_end / sim.dt), max(1, round(SIMULATE_PIECE_S / sim.dt))
+    done = 0
+    while done < total:        # in pieces: Ctrl-C is seen between two (the compiled kernel ignores it)
+        n = min(piece, total - done)
+        sim.advance(n * sim.dt)
+        done += n
+    traj = sim.trajectory()
     traj.to_csv(args.out)
     text, stable = run_verdict(sim, traj)
     print(f"{case.name}: {text}; wrote {args.out} ({len(traj.t)} rows)")
@@ -159,6 +203,7 @@ def cmd_case(args) -> int:
 
         if args.to != "andes":
             raise ValueError(f"--to: only 'andes' is supported, got {args.to!r}")
+        _output_file("--out", args.out)
         warnings = write_andes(case.to_dict(), args.out)
         for w in warnings or []:
             print(f"warning: {w}", file=sys.stderr)
@@ -180,6 +225,9 @@ def cmd_bench(args) -> int:
     return 0
 
 
+CCT_MIN_CLEAR = 0.02    # s: the shortest clearing time ``dgenv cct`` tries
+
+
 def cmd_cct(args) -> int:
     import csv
     import io
@@ -188,8 +236,20 @@ def cmd_cct(args) -> int:
     from .cases import load_case
     from .cct import cct_map
 
+    _finite("--max-clear", args.max_clear)
+    _finite("--t-end", args.t_end)
+    if not args.max_clear > CCT_MIN_CLEAR:
+        raise ValueError(f"--max-clear: must be > {CCT_MIN_CLEAR:g} s (the shortest clearing time tried), "
+                         f"got {args.max_clear:g}")
+    if not args.t_end > args.max_clear:
+        raise ValueError(f"--t-end: must be > --max-clear ({args.max_clear:g} s), got {args.t_end:g}")
+    modes = tuple(m.strip() for m in args.modes.split(","))
+    bad = [m for m in modes if m not in ("trip", "keep")]
+    if bad or not modes:
+        raise ValueError(f"--modes: trip and/or keep, comma separated, got {args.modes!r}")
+    _output_file("--out", args.out)
     case = load_case(args.case)
-    rows = cct_map(case, t_fault=0.1, hi=args.max_clear, t_end=args.t_end, modes=tuple(args.modes.split(",")))
+    rows = cct_map(case, t_fault=0.1, lo=CCT_MIN_CLEAR, hi=args.max_clear, t_end=args.t_end, modes=modes)
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=["a", "b", "mode", "cct_s", "verdict_above"])
     writer.writeheader()
@@ -215,6 +275,16 @@ def cmd_reproduce(args) -> int:
 
 
 def main(argv=None) -> int:
+    """Run the command line ``argv`` (default: ``sys.argv[1:]``); return the exit code (2: an
+    argument, case or file refused, with one line on stderr; 130: interrupted by Ctrl-C)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("dgenv: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv) -> int:
     parser = argparse.ArgumentParser(prog="dgenv", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -306,12 +376,21 @@ def main(argv=None) -> int:
         parser.error("case export needs --out FILE")
     if args.command == "database" and args.action == "build" and not args.case:
         parser.error("database build needs --case CASE")
+    from .sim.powerflow import PowerFlowError
+
     try:
+        if args.command == "eig":
+            _output_file("--csv", args.csv)            # before the eigenvalues, not after
         return args.func(args)
-    except (ValueError, KeyError) as exc:
+    except (ValueError, KeyError, PowerFlowError) as exc:
         msg = exc.args[0] if exc.args else str(exc)
-        print(f"dgenv: error: {msg}", file=sys.stderr)
-        return 2
+    except OSError as exc:                       # a file that cannot be read or written
+        where = exc.filename2 if getattr(exc, "filename2", None) else exc.filename
+        msg = f"{where}: {exc.strerror}" if where and exc.strerror else str(exc)
+    except MemoryError:
+        msg = "out of memory (a shorter run, fewer scenarios or less recording needs less)"
+    print(f"dgenv: error: {' '.join(str(msg).split())}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

@@ -70,3 +70,52 @@ def test_simulate_prints_the_verdict_and_exits_by_it(tmp_path):
     assert "Traceback" not in err
     rc, out, _ = dgenv("simulate", "--help")
     assert rc == 0 and "exit codes: 0" in out and "3 it is not" in out
+
+
+@pytest.mark.parametrize("extra, needles", [
+    (["--t-end", "inf"], ["--t-end", "finite", "inf"]),
+    (["--t-end", "1e7"], ["--t-end", "GiB of memory", "available"]),
+    (["--load-scale", "10"], ["--load-scale 10", "power flow did not converge"]),
+    (["--out", "adir"], ["--out adir", "is a directory"]),
+    (["--plot", "adir"], ["--plot adir", "is a directory"]),
+])
+def test_simulate_refusals(tmp_path, extra, needles):
+    (tmp_path / "adir").mkdir()
+    args = dict(zip(WSCC[2::2], WSCC[3::2]))
+    args.update({"--out": "x.csv"}, **dict(zip(extra[::2], extra[1::2])))
+    refused(WSCC[:2] + [x for kv in args.items() for x in kv], tmp_path, *needles)
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["case", "show", "adir"], ["adir", "is a directory"]),
+    (["simulate", "adir"] + WSCC[2:] + ["--out", "x.csv"], ["adir", "is a directory"]),
+    (["cct", "wscc9", "--max-clear", "-1", "--out", "c.csv"], ["--max-clear", "-1"]),
+    (["eig", "wscc9", "--csv", "adir"], ["--csv adir", "is a directory"]),
+])
+def test_other_refusals(tmp_path, argv, needles):
+    (tmp_path / "adir").mkdir()
+    refused(argv, tmp_path, *needles)
+
+
+def test_plot_goes_to_exactly_the_path_given(tmp_path):
+    rc, out, err = dgenv(*WSCC, "--out", "x.csv", "--plot", "new/sub/figure", cwd=tmp_path)
+    assert rc == 0, err
+    png = tmp_path / "new" / "sub" / "figure"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"           # no suffix added, parents created
+    assert sorted(p.name for p in png.parent.iterdir()) == ["figure"]
+    assert "wrote new/sub/figure" in out
+
+
+def test_ctrl_c_prints_one_line_and_exits_130(tmp_path):
+    import signal
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "dgenv", "simulate", "ieee37_3mt", "--fault", "line=8-9",
+                          "--t-fault", "0.1", "--t-clear", "0.2", "--clear-mode", "keep", "--t-end", "500",
+                          "--out", "long.csv"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130, (out, err)
+    assert err.strip() == "dgenv: interrupted"
+    assert list(tmp_path.iterdir()) == []

@@ -91,10 +91,14 @@ def load_case(case: Union[str, os.PathLike, dict], *, without: Iterable[str] = (
             if not path.exists():
                 raise CaseError(f"unknown case {case!r}; shipped cases: {', '.join(list_cases())}")
         origin = str(path)
+        if path.is_dir():
+            raise CaseError(f"case {str(case)!r}: {path} is a directory, not a case file")
         try:
             data = json.loads(path.read_text())
         except FileNotFoundError:
             raise CaseError(f"case file not found: {path}") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise CaseError(f"case file {path}: cannot be read ({exc})") from None
         except json.JSONDecodeError as exc:
             raise CaseError(f"{path}: not valid JSON: {exc}") from None
     if not isinstance(data, dict):

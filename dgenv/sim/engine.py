@@ -31,6 +31,7 @@ against 2.6 degrees for ANDES at its default 33 ms step (``dgenv bench``).
 from __future__ import annotations
 
 import bisect
+import os
 from typing import Iterable
 
 import numpy as np
@@ -49,6 +50,22 @@ STATUS_TEXT = {ST_OK: "ok", ST_NONFINITE: "diverged (non-finite state)",
                ST_PARKED: "parked (not integrated until reset)"}
 RECORD_MODES = ("all", "gens", "none")
 STEP_CANDIDATES = (0.005, 0.004, 0.0025, 0.002, 0.001, 0.0005)
+
+
+def available_memory() -> int:
+    """Memory (bytes) available to a new allocation: ``MemAvailable`` of ``/proc/meminfo``, else
+    the physical memory (``os.sysconf``), else unbounded."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62
 
 
 def _time_of(timed_action):
@@ -581,6 +598,16 @@ class Simulator:
         nsw[who] = count
         return sw_t, sw_s, nsw
 
+    def record_bytes(self, duration: float) -> int:
+        """Memory (bytes) that the records of ``duration`` s of integration take: five machine
+        quantities (float64) and, with ``record="all"``, every bus voltage phasor (complex128),
+        per scenario and record."""
+        if self.record == "none":
+            return 0
+        nrec = int(duration / self.dt) // self.record_every
+        nb_ = self.system.net.nb if self.record == "all" else 0
+        return nrec * self.batch * (5 * 8 * self.system.ng + 16 * nb_)
+
     def advance(self, duration: float, keep: bool = True) -> Trajectory:
         """Integrate every scenario by ``duration`` s (a multiple of ``dt``); return the records.
 
@@ -588,9 +615,16 @@ class Simulator:
         (for callers such as the environments that step indefinitely and only need each chunk).
         """
         n = duration / self.dt
+        if not np.isfinite(n):
+            raise ValueError(f"advance: duration must be a finite number of seconds, got {duration}")
         nsteps = int(round(n))
         if nsteps < 1 or abs(n - nsteps) > 1e-6:
             raise ValueError(f"advance: duration {duration} s must be a positive multiple of dt = {self.dt} s")
+        need = self.record_bytes(duration)
+        if need > 1 << 28 and need > (avail := available_memory()):      # /proc read only for big chunks
+            raise ValueError(f"advance: the records of {duration:g} s ({nsteps} steps) need {need / 2**30:.1f} GiB "
+                             f"of memory, {avail / 2**30:.1f} GiB is available: advance in shorter pieces "
+                             f"or record less (record, record_every)")
         step0 = self._step
         t1 = (step0 + nsteps) * self.dt
         sw_t, sw_s, nsw = self._schedule(t1)
@@ -618,6 +652,8 @@ class Simulator:
 
     def run(self, t_end: float) -> Trajectory:
         """Advance to ``t_end`` and return the whole record since t = 0."""
+        if not np.isfinite(t_end):
+            raise ValueError(f"run: t_end must be a finite time, s, got {t_end}")
         if t_end <= self.t + 1e-12:
             raise ValueError(f"run: t_end ({t_end}) must be after the current time ({self.t})")
         self.advance(round((t_end - self.t) / self.dt) * self.dt)

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..atomic import atomic_open
+
 
 def plot_trajectory(traj, path, scenario: int = 0, title: str = "", buses=()) -> None:
-    """Relative rotor angles, speeds and terminal voltages of one scenario, saved to ``path``."""
+    """Relative rotor angles, speeds and terminal voltages of one scenario, saved as PNG to
+    exactly ``path`` (written atomically, parent folders created; no suffix is added)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -36,5 +39,8 @@ def plot_trajectory(traj, path, scenario: int = 0, title: str = "", buses=()) ->
     if title:
         axes[0].set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic_open(path, "wb") as fh:
+            fig.savefig(fh, dpi=110, format="png")
+    finally:
+        plt.close(fig)
