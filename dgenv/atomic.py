@@ -1,21 +1,42 @@
 """Atomic file writes: a reader sees the old file or the new one, never half of one.
 
 The content goes to a temporary file in the target's folder, is flushed to disk, gets the
-permissions a plain ``open(path, "w")`` would give (0666 less the umask; ``mkstemp`` alone
-makes it 0600), and is renamed over the target (``os.replace``, atomic on POSIX and Windows).
+permissions a plain ``open(path, "w")`` would give (a new file 0666 less the umask, an existing
+file keeps its mode; ``mkstemp`` alone makes it 0600), and is renamed over the target
+(``os.replace``, atomic on POSIX and Windows).
 """
 
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from contextlib import contextmanager
 
 
 def _umask() -> int:
+    """The process's umask. Read from ``/proc/self/status`` where there is one, since setting
+    and restoring it (the fallback) briefly leaves it 0 for every thread of the process."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def file_mode(path) -> int:
+    """The permission bits a plain ``open(path, "w")`` leaves ``path`` with: its own when it is an
+    existing file, else 0666 less the umask."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return 0o666 & ~_umask()
+    return stat.S_IMODE(st.st_mode) if stat.S_ISREG(st.st_mode) else 0o666 & ~_umask()
 
 
 @contextmanager
@@ -34,7 +55,7 @@ def atomic_open(path, mode: str = "w", newline: str | None = None):
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
+        os.chmod(tmp, file_mode(path))
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

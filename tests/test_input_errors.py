@@ -205,3 +205,106 @@ def test_play_creates_folders_and_reports_the_final_verdict(tmp_path):
     assert gif.read_bytes()[:4] == b"GIF8"
     assert "13 steps, all DGs disconnected;" in out          # the episode ended early: not "running"
     assert [p.name for p in gif.parent.iterdir()] == ["episode.gif"]
+
+
+# ---------------------------------------------------------------- 4. messages instead of tracebacks
+def test_a_missing_design_file_is_one_line(tmp_path):
+    out = tmp_path / "s.csv"
+    rc, _, err = run_cli("simulate", "ieee37_3mt", "--fault", "line=1-2", "--t-fault", "0.1", "--t-clear", "0.2",
+                         "--t-end", "0.3", "--out", out, "--design", tmp_path / "nope.json")
+    assert_one_line_error(rc, err, "--design", "nope.json", "does not exist")
+    assert not out.exists()
+    from dgenv.baselines.gpso import load_design
+
+    (tmp_path / "list.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match=r"not a dgenv design file \(it holds a JSON list\)"):
+        load_design(tmp_path / "list.json")
+
+
+def _tiny_dataset(tmp_path, n_samples: int):
+    import numpy as np
+
+    from dgenv.baselines.classifier_data import Dataset
+
+    n = 4
+    ds = Dataset(np.full((n, 1, n_samples), 0.9, dtype=np.float32), np.zeros(n, dtype=np.int64),
+                 np.zeros(n, dtype=np.int64), np.ones(n), np.full(n, 0.1), np.zeros(n), np.array([[1, 2]]), ("MT1",),
+                 {})
+    return ds.save(tmp_path / "held_out")
+
+
+def test_a_truncated_dataset_is_a_value_error(tmp_path):
+    from dgenv.baselines.classifier_data import load_dataset
+
+    npz = _tiny_dataset(tmp_path, 10)
+    assert load_dataset(npz).n == 4
+    data = npz.read_bytes()
+    npz.write_bytes(data[:len(data) // 2])
+    with pytest.raises(ValueError, match=r"is not a readable npz of plain arrays"):
+        load_dataset(npz)
+
+
+def test_classifier_eval_with_swapped_arguments(tmp_path):
+    from dgenv.baselines.classifier import shipped_path
+
+    model = shipped_path("ieee37_3mt", "MT1")
+    npz = _tiny_dataset(tmp_path, 10)
+    rc, out, err = run_cli("classifier", "eval", npz, model)
+    assert_one_line_error(rc, err, "MODEL", "DATA", "swapped")
+    assert out == ""
+    rc, _, err = run_cli("classifier", "eval", tmp_path / "missing.pt", npz)
+    assert_one_line_error(rc, err, "MODEL:", "missing.pt does not exist")
+
+
+def test_reproduce_out_an_existing_file(tmp_path):
+    f = tmp_path / "taken"
+    f.write_text("keep me\n")
+    rc, out, err = run_cli("reproduce", "section-4.3", "--out", f)
+    assert_one_line_error(rc, err, "out:", "existing file")
+    assert f.read_text() == "keep me\n" and sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
+
+
+# ---------------------------------------------------------------- 5. staged output, file modes
+def test_a_staged_study_moves_its_folder_into_place_only_when_done(tmp_path):
+    from dgenv.reproduce import staged
+
+    def study(out_dir, fail=False):
+        Path(out_dir, "report.md").write_text("# done\n")
+        if fail:
+            raise KeyboardInterrupt
+        return {"files": [str(Path(out_dir) / "report.md")]}
+
+    out = tmp_path / "deep" / "out"
+    with pytest.raises(KeyboardInterrupt):
+        staged(study)(out, fail=True)
+    assert list((tmp_path / "deep").iterdir()) == []            # no half-written folder, no temporary one
+    res = staged(study)(out)
+    assert (out / "report.md").read_text() == "# done\n"
+    assert res["files"] == [str(out / "report.md")]
+    assert sorted(p.name for p in (tmp_path / "deep").iterdir()) == ["out"]
+    (out / "other.txt").write_text("kept\n")
+    staged(study)(out)                                          # into an existing folder: files replaced, others kept
+    assert sorted(p.name for p in out.iterdir()) == ["other.txt", "report.md"]
+
+
+def test_atomic_writes_get_the_mode_of_a_plain_open(tmp_path):
+    import os
+    import stat
+
+    from dgenv.atomic import write_text_atomic
+    from dgenv.envs.play import play
+
+    old = os.umask(0o022)
+    try:
+        write_text_atomic(tmp_path / "new.txt", "x")
+        assert stat.S_IMODE(os.stat(tmp_path / "new.txt").st_mode) == 0o644
+        secret = tmp_path / "secret.txt"
+        secret.write_text("a")
+        os.chmod(secret, 0o600)
+        write_text_atomic(secret, "b")                           # an existing file keeps its mode, as with open()
+        assert stat.S_IMODE(os.stat(secret).st_mode) == 0o600 and secret.read_text() == "b"
+        gif = tmp_path / "e.gif"
+        play("ieee37_3mt_v0", policy="random", seed=0, every=50, out=str(gif))
+        assert stat.S_IMODE(os.stat(gif).st_mode) == 0o644      # was 0600 (mkstemp)
+    finally:
+        os.umask(old)

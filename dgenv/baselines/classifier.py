@@ -273,6 +273,8 @@ def load_classifier(path) -> FaultClassifier:
     must be exactly the tensors the sidecar's architecture needs. Raises ValueError naming the
     bad field or file.
     """
+    if Path(path).suffix == ".npz":
+        raise ValueError(f"path: {path} is a dataset (.npz), not a classifier (a .pt with its .json sidecar)")
     pt, side = _model_paths(path)
     for p in (pt, side):
         if not p.is_file():
@@ -843,8 +845,18 @@ def cmd_classifier(args) -> int:
             print(f"{key}: " + ", ".join(f"{name} {_fmt(m[name]['accuracy'])}" for name in SET_NAMES))
         print(f"wrote {Path(args.out) / 'report.md'} ({s['timings_s']['total']} s)")
         return 0
-    model = load_classifier(args.model)
-    rep = evaluate(model, load_dataset(args.data))
+    usage = "classifier eval takes MODEL (a classifier .pt) then DATA (a dataset .npz)"
+    if Path(args.model).suffix == ".npz" or Path(args.data).suffix == ".pt":
+        raise ValueError(f"arguments: MODEL is {args.model} and DATA is {args.data}; {usage}: swapped?")
+    try:
+        model = load_classifier(args.model)
+    except ValueError as exc:
+        raise ValueError(f"MODEL: {exc} ({usage})") from None
+    try:
+        data = load_dataset(args.data)
+    except ValueError as exc:
+        raise ValueError(f"DATA: {exc} ({usage})") from None
+    rep = evaluate(model, data)
     if args.json:
         print(json.dumps(rep, indent=1))
     else:

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import json
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -301,6 +302,8 @@ def load_dataset(path) -> Dataset:
     Raises ValueError naming the bad field on a missing file, a wrong format or schema version,
     a missing array or inconsistent shapes.
     """
+    if Path(path).suffix == ".pt":
+        raise ValueError(f"path: {path} is a classifier (.pt), not a dataset (a .npz with its .json sidecar)")
     npz, side = _paths(path)
     for p in (npz, side):
         if not p.is_file():
@@ -312,7 +315,7 @@ def load_dataset(path) -> Dataset:
             raise ValueError("not an npz archive")
         with z:
             data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:   # a truncated file: BadZipFile
         raise ValueError(f"path: {npz} is not a readable npz of plain arrays ({exc})") from None
     missing = [k for k in Dataset.ARRAYS + ("schema_version",) if k not in data]
     if missing:

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -824,9 +825,18 @@ def settings_of(problem: GPSOProblem, x) -> dict:
 
 
 def load_design(path) -> dict:
-    """Read a design file written by :meth:`DesignResult.save` (checks format and version)."""
-    with open(path) as fh:
-        d = json.load(fh)
+    """Read a design file written by :meth:`DesignResult.save` (checks format and version).
+    ``ValueError`` names a missing file, one that is not JSON or not a JSON object, and a bad
+    format, version or ``settings`` field."""
+    if not os.path.isfile(path):
+        raise ValueError(f"--design: {path} does not exist (a design JSON file written by dgenv design)")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            d = json.load(fh)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"--design: {path} is not JSON ({exc})") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"--design: {path} is not a dgenv design file (it holds a JSON {type(d).__name__})")
     if d.get("format") != "dgenv-design":
         raise ValueError(f"{path}: not a dgenv design file (format = {d.get('format')!r})")
     if d.get("schema_version") != SCHEMA_VERSION:

@@ -12,16 +12,17 @@
 ``--scenario`` is a scenario id of the environment's list (or of a shipped set, ``case/set/key``)
 or its index in the list; without it the scenario is drawn with ``--seed``. A frame is drawn
 every ``--every`` control intervals and at the end; the GIF plays at ``--fps`` frames per second
-and is written atomically.
+and is written atomically (:mod:`dgenv.atomic`: a new file gets 0666 less the umask).
 """
 
 from __future__ import annotations
 
 import importlib
 import os
-import tempfile
 
 import numpy as np
+
+from ..atomic import atomic_open
 
 
 def _keep(core, i: int):
@@ -122,15 +123,10 @@ def play(env_name: str, policy: str = "keep", scenario=None, out: str = "episode
     verdict = str(env.core.verdict[0])
     directory = os.path.dirname(os.path.abspath(out)) or "."
     os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".gif.tmp")
-    os.close(fd)
     try:
-        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+        with atomic_open(out, "wb") as fh:
+            images[0].save(fh, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps),
+                           loop=0)
     finally:
         env.close()
     return {"env": env.metadata["name"], "scenario": env.scenario.id, "policy": policy, "steps": steps,
