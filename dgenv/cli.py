@@ -284,7 +284,20 @@ def main(argv=None) -> int:
         return 130
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """``warnings.showwarning`` of the command line: one line on stderr, no source location."""
+    print(f"dgenv: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
 def _main(argv) -> int:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _run(argv)
+
+
+def _run(argv) -> int:
     parser = argparse.ArgumentParser(prog="dgenv", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 

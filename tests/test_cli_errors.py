@@ -3,6 +3,7 @@ traceback and no file left behind; a run's verdict sets the exit code (0 stable,
 
 import subprocess
 import sys
+import warnings
 
 import pytest
 
@@ -119,3 +120,44 @@ def test_ctrl_c_prints_one_line_and_exits_130(tmp_path):
     assert p.returncode == 130, (out, err)
     assert err.strip() == "dgenv: interrupted"
     assert list(tmp_path.iterdir()) == []
+
+
+def _wscc9_variant(tmp_path, edit):
+    """A copy of wscc9 changed by ``edit(dict)``, written to ``tmp_path/variant.json``."""
+    import json
+
+    data = load_case("wscc9").to_dict()
+    edit(data)
+    path = tmp_path / "variant.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def _add_isolated_bus(data):
+    bus = dict(data["Bus"][-1], idx=99, name="99")
+    data["Bus"].append(bus)
+
+
+def _negative_x(data):
+    data["Line"][0]["x"] = -0.085
+
+
+def test_unconnected_bus_is_named(tmp_path):
+    path = _wscc9_variant(tmp_path, _add_isolated_bus)
+    with pytest.raises(ValueError, match=r"bus 99 not connected to the slack bus 1"):
+        DynamicSystem(load_case(path))
+    refused(["case", "show", path.name], tmp_path, "bus 99", "not connected")
+
+
+def test_negative_line_reactance_warns(tmp_path):
+    path = _wscc9_variant(tmp_path, _negative_x)
+    with pytest.warns(UserWarning, match=r"Line\[L4-5\]\.x: negative series reactance -0\.085 pu"):
+        load_case(path)
+    with pytest.warns(UserWarning) as record:
+        load_case("wscc9")
+        warnings.warn("sentinel")
+    assert [str(w.message) for w in record] == ["sentinel"]       # a shipped case gives no warning
+    rc, out, err = dgenv("case", "show", path.name, cwd=tmp_path)
+    assert rc == 0 and "power flow converged" in out
+    assert err.strip() == "dgenv: warning: wscc9: Line[L4-5].x: negative series reactance -0.085 pu " \
+                          "(a series capacitor?); check the sign"

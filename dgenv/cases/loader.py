@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Union
@@ -227,6 +228,10 @@ def _check_links(case: Case) -> None:
 
 
 def _check_topology(case: Case) -> None:
+    for ln in case.records("Line"):
+        if ln["x"] < 0:
+            warnings.warn(f"{case.name}: Line[{ln['idx']}].x: negative series reactance {ln['x']:g} pu "
+                          f"(a series capacitor?); check the sign", stacklevel=3)
     buses = {b["idx"]: b for b in case.records("Bus", in_service=False)}
     if not buses:
         raise CaseError(f"{case.name}: Bus: at least one bus is required")

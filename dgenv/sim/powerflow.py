@@ -38,14 +38,22 @@ class PowerFlowResult:
 
 
 def solve_power_flow(case, net: Network | None = None, tol: float = 1e-10, max_iter: int = 30) -> PowerFlowResult:
-    """Solve the power flow of ``case``; raise :class:`PowerFlowError` if it diverges."""
+    """Solve the power flow of ``case``; raise :class:`PowerFlowError` if it diverges, and a
+    ValueError naming the buses that no in-service line connects to the slack bus."""
     net = net or Network(case)
-    ybus = net.ybus()
     nb = net.nb
+    (slack,) = case.records("Slack")
+    labels = net.components(net.line_in_service)
+    cut = [str(b) for b, lab in zip(net.bus_ids, labels) if lab != labels[net.bus_index[slack["bus"]]]]
+    if cut:
+        shown = ", ".join(cut[:10]) + (f" and {len(cut) - 10} more" if len(cut) > 10 else "")
+        raise ValueError(f"{case.name}: bus{'es' if len(cut) > 1 else ''} {shown} not connected to the slack bus "
+                         f"{slack['bus']} by any in-service line: the power flow has no solution there "
+                         f"(connect or remove {'them' if len(cut) > 1 else 'it'})")
+    ybus = net.ybus()
     kind = np.zeros(nb, dtype=int)          # 0 PQ, 1 PV, 2 slack
     p_gen = np.zeros(nb)
     v = net.v_guess.copy()
-    (slack,) = case.records("Slack")
     i_slack = net.bus_index[slack["bus"]]
     kind[i_slack] = 2
     v[i_slack] = slack["v0"] * np.exp(1j * slack["a0"])
