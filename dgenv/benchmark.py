@@ -44,7 +44,9 @@ Policies (``--policies``, comma separated):
                    ``train/ppo_central.py`` / ``train/sac_continuous.py`` (one policy on the global
                    state); deterministic actions; its ``policy.json`` sidecar, when present, gives
                    its kind and action mode, and the options of :data:`POLICY_ENV_OPTIONS` it
-                   was trained with
+                   was trained with; its recorded task (``env``, ``case``) and other options
+                   must be the benchmark's (``ValueError`` otherwise, :func:`check_task`); a
+                   model without one runs unchecked, noted in the report
 =================  ============================================================================
 
 The discrete policies run in ``make_parallel(case, scenarios=..., agent_death=False)`` with

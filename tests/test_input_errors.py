@@ -308,3 +308,15 @@ def test_atomic_writes_get_the_mode_of_a_plain_open(tmp_path):
         assert stat.S_IMODE(os.stat(gif).st_mode) == 0o644      # was 0600 (mkstemp)
     finally:
         os.umask(old)
+
+
+def test_a_database_entry_of_the_wrong_type_is_refused(tmp_path):
+    from dgenv.baselines.controller_db import ControllerDB
+
+    d = json.loads((DATA / "controller_db_aens.json").read_text())
+    key = next(iter(d["entries"]))
+    d["entries"][key] = "1-2/0"
+    path = tmp_path / "db.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=rf"entries\['{key}'\] must be an object, got str"):
+        ControllerDB.load(path, case="aens")

@@ -159,9 +159,13 @@ class ControllerDB:
         if not isinstance(entries, dict):
             raise ValueError(f"{source}: field 'entries' missing or not an object")
         for k, e in entries.items():
+            if not isinstance(e, dict):
+                raise ValueError(f"{source}: entries[{k!r}] must be an object, got {type(e).__name__}")
             for f in ("line", "code", "gens", "J", "provenance"):
                 if f not in e:
                     raise ValueError(f"{source}: entries[{k!r}] has no field {f!r}")
+            if not (isinstance(e["line"], list) and len(e["line"]) == 2):
+                raise ValueError(f"{source}: entries[{k!r}].line must be [a, b], got {e['line']!r}")
             if _key(e["line"], e["code"]) != k:
                 raise ValueError(f"{source}: entries[{k!r}] does not match its line/code {e['line']}/{e['code']}")
         meta = d.get("meta") or {}
