@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 
@@ -284,6 +285,42 @@ def main(argv=None) -> int:
         return 130
 
 
+# commands that other modules register (their ``add_cli``): name -> (module, help). A module is
+# imported only when its command is the one given, so that ``dgenv --help``, an argument error and
+# the commands above do not wait for torch, numba or gymnasium to load.
+EXTERNAL_COMMANDS = {
+    "design": ("baselines.design_cli", "design controllers with GPSO (batched nonlinear simulation)"),
+    "eig": ("smallsignal", "small-signal analysis: eigenvalues, damping, dominant states"),
+    "database": ("baselines.controller_db", "build (GPSO per fault class, resumable) or show a controller database"),
+    "play": ("envs.play", "record one environment episode as a GIF"),
+    "classifier": ("baselines.classifier", "disturbance classifier of the local agents (Table 4.7 and modern)"),
+    "benchmark": ("benchmark", "run policies on the same frozen scenarios; CSV, markdown table, plot"),
+    "headroom": ("headroom", "hindsight oracle per scenario: the best the action set can reach"),
+    "tune-time-only": ("time_only", "tune the time-only reference schedule on the train set"),
+}
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Help that shows every option's default: ``(default: X)`` is appended to an option's help
+    unless it names its default already or has none (None, a flag's False)."""
+
+    def _get_help_string(self, action):
+        text, default = action.help or "", action.default
+        none = default is None or default is False or default is argparse.SUPPRESS or (
+            isinstance(default, (str, list, tuple)) and not default)
+        if "default" in text or none or not action.option_strings or action.required:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """``ArgumentParser`` with :class:`_HelpFormatter` unless another formatter is asked for."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     """``warnings.showwarning`` of the command line: one line on stderr, no source location."""
     print(f"dgenv: warning: {' '.join(str(message).split())}", file=sys.stderr)
@@ -298,8 +335,8 @@ def _main(argv) -> int:
 
 
 def _run(argv) -> int:
-    parser = argparse.ArgumentParser(prog="dgenv", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="dgenv", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("simulate", help="simulate a fault on a case, write CSV (and a plot)",
                        epilog=SIMULATE_EXIT_CODES)
@@ -345,37 +382,13 @@ def _run(argv) -> int:
     p.add_argument("--t-end", type=float, default=3.0, help="simulated time after the fault, s")
     p.set_defaults(func=cmd_cct)
 
-    from .baselines.design_cli import add_cli as add_design_cli
-
-    add_design_cli(sub, _parse_fault)
-
-    from .smallsignal import add_cli as add_eig_cli
-
-    add_eig_cli(sub)
-
-    from .baselines.controller_db import add_cli as add_db_cli
-
-    add_db_cli(sub)
-
-    from .envs.play import add_cli as add_play_cli
-
-    add_play_cli(sub)
-
-    from .baselines.classifier import add_cli as add_classifier_cli
-
-    add_classifier_cli(sub)
-
-    from .benchmark import add_cli as add_benchmark_cli
-
-    add_benchmark_cli(sub)
-
-    from .headroom import add_cli as add_headroom_cli
-
-    add_headroom_cli(sub)
-
-    from .time_only import add_cli as add_time_only_cli
-
-    add_time_only_cli(sub)
+    command = next((a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")), None)
+    for name, (module, help_) in EXTERNAL_COMMANDS.items():
+        if name == command:
+            mod = importlib.import_module(f".{module}", __package__)
+            mod.add_cli(sub, _parse_fault) if name == "design" else mod.add_cli(sub)
+        else:
+            sub.add_parser(name, help=help_, add_help=False)     # listed in the help; never parsed
 
     p = sub.add_parser("reproduce", help="reproduce a study of the dissertation (report, CSV, figures)")
     p.add_argument("name", help="study name, e.g. section-4.2")

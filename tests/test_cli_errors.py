@@ -1,6 +1,8 @@
 """The command line explains itself: refused inputs exit 2 with one line naming the problem, no
 traceback and no file left behind; a run's verdict sets the exit code (0 stable, 3 not)."""
 
+import contextlib
+import io
 import subprocess
 import sys
 import warnings
@@ -161,3 +163,42 @@ def test_negative_line_reactance_warns(tmp_path):
     assert rc == 0 and "power flow converged" in out
     assert err.strip() == "dgenv: warning: wscc9: Line[L4-5].x: negative series reactance -0.085 pu " \
                           "(a series capacitor?); check the sign"
+
+
+def test_help_loads_no_heavy_module():
+    code = ("import sys\nimport dgenv.cli\nassert 'torch' not in sys.modules\n"
+            "try:\n    dgenv.cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "heavy = {'torch', 'numba', 'gymnasium', 'matplotlib'} & set(sys.modules)\n"
+            "assert not heavy, heavy\nprint('light')")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and p.stdout.endswith("light\n"), p.stderr
+    assert "tune-time-only" in p.stdout and "classifier" in p.stdout
+
+
+def test_lazy_commands_are_listed_with_their_own_help():
+    import argparse
+    import importlib
+
+    from dgenv.cli import EXTERNAL_COMMANDS, _parse_fault
+
+    for name, (module, help_) in EXTERNAL_COMMANDS.items():
+        sub = argparse.ArgumentParser().add_subparsers()
+        mod = importlib.import_module(f"dgenv.{module}")
+        mod.add_cli(sub, _parse_fault) if name == "design" else mod.add_cli(sub)
+        assert {a.dest: a.help for a in sub._choices_actions}.get(name) == help_, name
+
+
+@pytest.mark.parametrize("command, shown", [
+    ("simulate", ["(default: trip)", "(default: 1.0)", "(default: 0)"]),
+    ("cct", ["(default: trip,keep)", "(default: 1.0)", "(default: 3.0)"]),
+    ("case", ["(default: andes)"]),
+])
+def test_help_shows_defaults(command, shown):
+    from dgenv.cli import main
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = " ".join(buf.getvalue().split())
+    for needle in shown:
+        assert needle in text, (needle, text)
