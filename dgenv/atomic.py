@@ -67,3 +67,24 @@ def write_text_atomic(path, text: str, newline: str | None = None) -> None:
     """Write ``text`` to ``path`` atomically (``newline`` as for :func:`open`)."""
     with atomic_open(path, newline=newline) as fh:
         fh.write(text)
+
+
+def check_out_path(path, kind: str, name: str = "out") -> None:
+    """Refuse, before any work, an output ``path`` that cannot be written: ``kind`` "dir" (an
+    output folder) when ``path`` is an existing file, "file" when it is an existing folder, and
+    either when one of its existing ancestors is not a folder. ``ValueError`` starts with
+    ``name`` (the option) and names the path."""
+    from pathlib import Path
+
+    if kind not in ("dir", "file"):
+        raise ValueError(f"kind: must be 'dir' or 'file', got {kind!r}")
+    p = Path(path)
+    if kind == "dir" and p.exists() and not p.is_dir():
+        raise ValueError(f"{name}: {path} is an existing file; it names the output directory")
+    if kind == "file" and p.is_dir():
+        raise ValueError(f"{name}: {path} is a directory; it names the file to write")
+    for parent in p.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{name}: {path} cannot be written: {parent} is a file, not a folder")
+            break

@@ -824,8 +824,10 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
     from .envs import info_for, make_parallel
     from .scenarios import get_set
 
-    if out_dir is not None and Path(out_dir).exists() and not Path(out_dir).is_dir():
-        raise ValueError(f"out: {out_dir} is an existing file; --out names the output directory")
+    if out_dir is not None:
+        from .atomic import check_out_path
+
+        check_out_path(out_dir, "dir")
     names = parse_policies(policies)
     info = info_for(env_name)
     case = info.case

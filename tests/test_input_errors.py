@@ -320,3 +320,17 @@ def test_a_database_entry_of_the_wrong_type_is_refused(tmp_path):
     path.write_text(json.dumps(d))
     with pytest.raises(ValueError, match=rf"entries\['{key}'\] must be an object, got str"):
         ControllerDB.load(path, case="aens")
+
+
+def test_an_output_below_a_file_is_refused_before_the_run(tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    rc, _, err = run_cli("play", "ieee37_3mt_v0", "--out", f / "e.gif")
+    assert_one_line_error(rc, err, "out:", "is a file, not a folder")
+    rc, _, err = run_cli("benchmark", "ieee37_3mt_v0", "--policies", "fixed-pss", "--out", f / "bench", "--quiet")
+    assert_one_line_error(rc, err, "out:", "is a file, not a folder")
+    (tmp_path / "d.gif").mkdir()
+    rc, _, err = run_cli("play", "ieee37_3mt_v0", "--out", tmp_path / "d.gif")
+    assert_one_line_error(rc, err, "d.gif is a directory")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.gif", "file"] and f.read_text() == "x"
+    assert list((tmp_path / "d.gif").iterdir()) == []

@@ -22,7 +22,7 @@ import os
 
 import numpy as np
 
-from ..atomic import atomic_open
+from ..atomic import atomic_open, check_out_path
 
 
 def _keep(core, i: int):
@@ -95,8 +95,7 @@ def play(env_name: str, policy: str = "keep", scenario=None, out: str = "episode
     if not str(out).lower().endswith(".gif"):
         suffix = os.path.splitext(str(out))[1] or "no suffix"
         raise ValueError(f"out: {out} must be a .gif file (play writes an animated GIF), got {suffix}")
-    if os.path.isdir(out):
-        raise ValueError(f"out: {out} is a directory; give the GIF file to write")
+    check_out_path(out, "file")
     if not isinstance(every, int) or every < 1:
         raise ValueError(f"every: must be a positive integer, got {every!r}")
     if not fps > 0:

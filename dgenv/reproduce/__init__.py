@@ -19,7 +19,7 @@ import os
 import shutil
 import tempfile
 
-from ..atomic import _umask
+from ..atomic import _umask, check_out_path
 from . import (aens_open_loop, chapter_5, mas_sections, section_3_4_5, section_3_pso, section_4_2, section_4_3,
                section_4_4_1, table_4_9)
 
@@ -44,8 +44,7 @@ def staged(run):
     @functools.wraps(run)
     def wrapper(out_dir, *args, **kwargs):
         out = os.path.abspath(os.fspath(out_dir))
-        if os.path.exists(out) and not os.path.isdir(out):
-            raise ValueError(f"out: {out_dir} is an existing file; --out names the output directory")
+        check_out_path(out_dir, "dir")
         parent = os.path.dirname(out)
         os.makedirs(parent, exist_ok=True)
         tmp = tempfile.mkdtemp(dir=parent, prefix=f".{os.path.basename(out)}-", suffix=".tmp")
