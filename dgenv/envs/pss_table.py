@@ -65,7 +65,7 @@ def v1_settings(system) -> SettingsTable:
     agents = agent_controllers(system)
     if not path.exists() or any(m != "IEEEST" for m, _, _ in agents.values()):
         return default_settings(system)
-    db = ControllerDB.load(path)
+    db = ControllerDB.load(path, case=system.case.name.split("@")[0])
     base = base_rows(system, agents)
     designs = {a: _designs(db, a, np.asarray(base[a])) for a in agents}
     n = min(MAX_DESIGNS, min(len(d) for d in designs.values()))
