@@ -109,20 +109,31 @@ def test_plot_goes_to_exactly_the_path_given(tmp_path):
     assert "wrote new/sub/figure" in out
 
 
-def test_ctrl_c_prints_one_line_and_exits_130(tmp_path):
-    import signal
-    import time
+def test_ctrl_c_prints_one_line_and_exits_130(tmp_path, monkeypatch, capsys):
+    """Ctrl-C during a run (the second kernel call of a simulate raising KeyboardInterrupt, as
+    SIGINT does between the pieces): one line, exit 130, no output file. In-process, so the
+    interrupt lands mid-run however fast the machine is."""
+    from dgenv import cli
+    from dgenv.sim import engine
 
-    p = subprocess.Popen([sys.executable, "-m", "dgenv", "simulate", "ieee37_3mt", "--fault", "line=8-9",
-                          "--t-fault", "0.1", "--t-clear", "0.2", "--clear-mode", "keep", "--t-end", "500",
-                          "--out", "long.csv"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)
-    p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=60)
-    assert p.returncode == 130, (out, err)
+    calls = {"n": 0}
+    advance = engine.Simulator.advance
+
+    def interrupted(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return advance(self, *args, **kwargs)
+
+    monkeypatch.setattr(engine.Simulator, "advance", interrupted)
+    monkeypatch.chdir(tmp_path)
+    rc = cli.main(["simulate", "wscc9", "--fault", "line=7-5", "--t-fault", "0.1", "--t-clear", "0.15",
+                   "--clear-mode", "trip", "--t-end", "10", "--out", "long.csv"])
+    err = capsys.readouterr().err
+    assert calls["n"] == 2, "the run never reached its second piece"
+    assert rc == 130
     assert err.strip() == "dgenv: interrupted"
     assert list(tmp_path.iterdir()) == []
-
 
 def _wscc9_variant(tmp_path, edit):
     """A copy of wscc9 changed by ``edit(dict)``, written to ``tmp_path/variant.json``."""
