@@ -300,6 +300,21 @@ EXTERNAL_COMMANDS = {
 }
 
 
+# the studies of ``dgenv reproduce`` (``dgenv.reproduce.STUDIES``, kept in step by a test), one line
+# each for ``dgenv reproduce --help`` without importing the studies
+STUDY_HELP = {
+    "table-4.9": "the reference MAS on Table 4.8's faults A-N: Table 4.9's J_LCA and LES (main job, 1-2 min)",
+    "section-4.4.2": "the MAS with stored and missing controllers, the global agent learning them",
+    "section-4.4.1": "the MAS on the 2-MT feeder, faults near buses 30, 1 and 10 (1-2 min)",
+    "chapter-5": "the MAS on the all-electric ship, faults near buses 1 and 3 (about 45 s)",
+    "section-4.2": "load following of the microturbines, Tables 4.3/4.4",
+    "section-4.3": "microturbine and fuel cell under faults, conditions 1-3",
+    "aens-open-loop": "the ship's chapter-5 faults with fixed controllers",
+    "section-3-pso": "PSO variants on the test functions, Tables 3.1-3.4 (20 seeds each)",
+    "section-3.4.5": "guided PSO on the nonlinear model against PSO on the linearisation",
+}
+
+
 class _HelpFormatter(argparse.HelpFormatter):
     """Help that shows every option's default: ``(default: X)`` is appended to an option's help
     unless it names its default already or has none (None, a flag's False)."""
@@ -360,7 +375,9 @@ def _run(argv) -> int:
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("case", help="inspect or export shipped cases")
-    p.add_argument("action", choices=("list", "show", "export"))
+    p.add_argument("action", choices=("list", "show", "export"),
+                   help="list: the shipped cases; show: a case's power-flow summary; export: write it for "
+                        "another tool (--to andes --out FILE)")
     p.add_argument("case", nargs="?", help="case name or path")
     p.add_argument("--to", default="andes", help="export format (andes)")
     p.add_argument("--out", help="output file for export")
@@ -390,8 +407,10 @@ def _run(argv) -> int:
         else:
             sub.add_parser(name, help=help_, add_help=False)     # listed in the help; never parsed
 
-    p = sub.add_parser("reproduce", help="reproduce a study of the dissertation (report, CSV, figures)")
-    p.add_argument("name", help="study name, e.g. section-4.2")
+    p = sub.add_parser("reproduce", help="reproduce a study of the dissertation (report, CSV, figures)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="studies:\n" + "\n".join(f"  {k:<16} {v}" for k, v in STUDY_HELP.items()))
+    p.add_argument("name", metavar="NAME", help="the study (list below)")
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=cmd_reproduce)
 

@@ -213,3 +213,16 @@ def test_help_shows_defaults(command, shown):
     text = " ".join(buf.getvalue().split())
     for needle in shown:
         assert needle in text, (needle, text)
+
+
+def test_reproduce_help_lists_every_study():
+    """``dgenv reproduce --help`` names each study of ``dgenv.reproduce.STUDIES`` with a line of
+    its own (the list the help shows is kept in step with the studies)."""
+    from dgenv.cli import STUDY_HELP
+    from dgenv.reproduce import STUDIES
+
+    assert set(STUDY_HELP) == set(STUDIES)
+    rc, out, err = dgenv("reproduce", "--help")
+    assert rc == 0
+    for name in STUDIES:
+        assert any(line.split()[:1] == [name] for line in out.splitlines()), name

@@ -447,7 +447,8 @@ def cmd_database(args) -> int:
 def add_cli(sub) -> None:
     """Register ``dgenv database build|show`` on the CLI's subparsers."""
     p = sub.add_parser("database", help="build (GPSO per fault class, resumable) or show a controller database")
-    p.add_argument("action", choices=("build", "show"))
+    p.add_argument("action", choices=("build", "show"),
+                   help="build: GPSO per fault class into PATH (resumable); show: summarise PATH")
     p.add_argument("path", help="database JSON file (written atomically after each class)")
     p.add_argument("--case", help="case to build for (build); show: the case the database must be of")
     p.add_argument("--lines", help="A-B,... fault at the A end (default: every line)")

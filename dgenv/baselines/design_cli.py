@@ -141,9 +141,10 @@ def add_cli(sub, parse_fault) -> None:
     p.add_argument("--code", type=int, default=0, help="PST code 0-3 (fault) or 4 (loss of line)")
     p.add_argument("--t-fault", type=float, default=0.1, help="disturbance time, s")
     p.add_argument("--t-clear", type=float, default=0.2, help="clearing time, s")
-    p.add_argument("--clear-mode", choices=("trip", "keep"), default="keep")
-    p.add_argument("--fault-r", type=float, default=0.0)
-    p.add_argument("--fault-x", type=float, default=0.0)
+    p.add_argument("--clear-mode", choices=("trip", "keep"), default="keep",
+                   help="at clearing: trip opens the faulted line, keep removes the fault and keeps it")
+    p.add_argument("--fault-r", type=float, default=0.0, help="fault resistance, pu on the system base")
+    p.add_argument("--fault-x", type=float, default=0.0, help="fault reactance, pu on the system base")
     p.add_argument("--load-scale", type=float, default=1.0, help="operating point: every load scaled")
     p.add_argument("--pss", help="machines whose PSS is designed, comma separated")
     p.add_argument("--form", choices=("6", "3"), default="6",
@@ -155,11 +156,13 @@ def add_cli(sub, parse_fault) -> None:
     p.add_argument("--alpha", type=float, default=1.0, help="speed weight (eq3.10, eq5.1)")
     p.add_argument("--beta", type=float, default=1.0, help="angle weight (eq3.10, eq5.1)")
     p.add_argument("--t-end", type=float, default=5.0, help="simulated time per particle, s")
-    p.add_argument("--variant", choices=("modern", "appendix-d"), default="modern")
-    p.add_argument("--particles", type=int, default=50)
+    p.add_argument("--variant", choices=("modern", "appendix-d"), default="modern",
+                   help="PSO variant: modern (Clerc-Kennedy constriction) or appendix-d (the dissertation's "
+                        "Appendix D code)")
+    p.add_argument("--particles", type=int, default=50, help="swarm size")
     p.add_argument("--iters", type=int, default=50, help="generations, the initial swarm included")
     p.add_argument("--stall", type=int, default=10, help="stop after this many generations without improvement")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the swarm")
     p.add_argument("--initial", choices=("random", "in-force"), default="random",
                    help="initial swarm: all random, or one particle at the case's own settings (in-force)")
     p.add_argument("--out", required=True, help="design JSON file to write")
