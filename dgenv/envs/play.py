@@ -79,7 +79,7 @@ def _policy(name: str, env, seed: int):
 
 
 def play(env_name: str, policy: str = "keep", scenario=None, out: str = "episode.gif", seed: int = 0,
-         every: int = 5, fps: float = 10.0, **env_options) -> dict:
+         every: int = 5, fps: float = 10.0, progress: bool = False, **env_options) -> dict:
     """Run one episode of ``env_name`` under ``policy`` and write it to the GIF ``out``.
 
     Returns a summary: the scenario id, steps, frames, the episode's final verdict (that of the
@@ -110,14 +110,23 @@ def play(env_name: str, policy: str = "keep", scenario=None, out: str = "episode
     returns = {a: 0.0 for a in env.possible_agents}
     last = infos
     steps = 0
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=env.unwrapped.cfg.n_steps, desc=f"play {env.metadata['name']}", unit="interval")
     while env.agents:
         obs, rew, term, trunc, infos = env.step(act(obs, infos))
         steps += 1
+        if bar is not None:
+            bar.update(1)
         for a, r in rew.items():
             returns[a] += r
         last = {**last, **infos}
         if steps % every == 0 or not env.agents:
             frames.append(env.render())
+    if bar is not None:
+        bar.close()
     images = [Image.fromarray(f) for f in frames]
     verdict = str(env.core.verdict[0])
     directory = os.path.dirname(os.path.abspath(out)) or "."
@@ -136,7 +145,7 @@ def play(env_name: str, policy: str = "keep", scenario=None, out: str = "episode
 def cmd_play(args) -> int:
     """The ``dgenv play`` command (see :func:`add_cli`)."""
     summary = play(args.env, policy=args.policy, scenario=args.scenario, out=args.out, seed=args.seed,
-                   every=args.every, fps=args.fps, action_mode=args.action_mode)
+                   every=args.every, fps=args.fps, progress=not args.quiet, action_mode=args.action_mode)
     rets = ", ".join(f"{a} {r:.3f}" for a, r in summary["returns"].items())
     print(f"{summary['env']} {summary['scenario']} ({summary['policy']}): {summary['steps']} steps, "
           f"{summary['verdict']}; returns {rets}; wrote {summary['out']} ({summary['frames']} frames)")
@@ -153,5 +162,7 @@ def add_cli(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the scenario draw and the random policy")
     p.add_argument("--every", type=int, default=5, help="draw a frame every this many control intervals")
     p.add_argument("--fps", type=float, default=10.0, help="GIF frames per second")
-    p.add_argument("--action-mode", default="discrete", choices=("discrete", "continuous"))
+    p.add_argument("--action-mode", default="discrete", choices=("discrete", "continuous"),
+                   help="the environment's action mode")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_play)
