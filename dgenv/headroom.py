@@ -19,8 +19,8 @@ setting, and every non-empty set of DGs tripped together at every 40 ms of the f
 the onset and at the fault's clearing (the others riding through with the case's setting): a
 trip is the decision that carries most of the feeders' headroom, and its timing matters (a trip
 while the rotor runs above 61.8 Hz is permitted by IEEE 1547-2018 Category III, one a few
-intervals earlier is not). Then a particle swarm (:func:`dgenv.baselines.pso.pso`'s update rule: inertia 0.7,
-cognitive and social weights 1.5) over the continuous encoding (a setting index ``floor(u)`` per
+intervals earlier is not). Then a plain inertia particle swarm (:func:`swarm`: inertia 0.7,
+cognitive and social weights 1.5, a fixed number of generations) over the continuous encoding (a setting index ``floor(u)`` per
 segment, a trip time where the trip gene is positive), seeded with the best of that population.
 The best schedule found is the oracle; it is never worse than fixed PSS, which is in the seeds.
 
@@ -131,9 +131,10 @@ class Schedules:
     def from_row(row: dict) -> "Schedules":
         """The inverse of :meth:`row` (one schedule)."""
         trip = np.array([[np.inf if t is None else float(t) for t in row["trip_s"]]])
-        setting = np.array([row["settings"]])
-        get = lambda k, like: np.array([row[k]]) if k in row else None   # noqa: E731
-        return Schedules(setting, trip, get("fuel", setting), get("vref", setting), get("isolate", trip))
+        def field(key):
+            return np.array([row[key]]) if key in row else None
+
+        return Schedules(np.array([row["settings"]]), trip, field("fuel"), field("vref"), field("isolate"))
 
 
 def decode(x: np.ndarray, space: Space, interval: float) -> Schedules:
@@ -142,7 +143,10 @@ def decode(x: np.ndarray, space: Space, interval: float) -> Schedules:
     ``[-1, 1]`` (positive: a trip at that share of :data:`TRIP_WINDOW`), an isolate gene)."""
     S = len(SEGMENTS) - 1
     x = np.asarray(x, dtype=float).reshape(len(x), space.A, space.genes)
-    cell = lambda j, n: np.clip(np.floor(x[:, :, j * S:(j + 1) * S]), 0, n - 1).astype(np.int64)   # noqa: E731
+
+    def cell(j, n):
+        return np.clip(np.floor(x[:, :, j * S:(j + 1) * S]), 0, n - 1).astype(np.int64)
+
     setting = cell(0, space.K)
     j = 1
     fuel = vref = None
@@ -327,8 +331,29 @@ def _key(row):
     return (row["cost"], -row["secure"])
 
 
+def swarm(objective, x, lo, hi, rng, generations: int, best: tuple) -> tuple:
+    """Particle swarm (inertia :data:`INERTIA`, weights :data:`C_COGNITIVE`, :data:`C_SOCIAL`) from
+    the positions ``x`` within ``[lo, hi]``: ``objective(x)`` gives ``(costs, payloads)`` of every
+    particle; ``best`` = ``(position, cost, payload)`` to beat. Returns the best found, as ``best``."""
+    gbest, gcost, gload = best
+    v = np.zeros_like(x)
+    pbest, pcost = x.copy(), np.full(len(x), np.inf)
+    for _ in range(generations):
+        cost, payload = objective(x)
+        better = cost < pcost
+        pbest[better], pcost[better] = x[better], cost[better]
+        i = int(np.argmin(cost))
+        if cost[i] < gcost:
+            gbest, gcost, gload = x[i].copy(), float(cost[i]), payload[i]
+        r1, r2 = rng.random(x.shape), rng.random(x.shape)
+        v = INERTIA * v + C_COGNITIVE * r1 * (pbest - x) + C_SOCIAL * r2 * (gbest - x)
+        x = np.clip(x + v, lo, hi)
+    return gbest, gcost, gload
+
+
 def _swarm(ev, scenario, seed_x, seed_rows, particles, generations, seed):
-    """Particle swarm over the schedule encoding, a quarter of it started near the best seeds."""
+    """The search's swarm over the schedule encoding, a quarter of it started near the best seeds;
+    returns the best episode row."""
     rng = np.random.default_rng(seed)
     lo, hi = ev.space.bounds()
     order = np.argsort([r["cost"] for r in seed_rows])
@@ -336,21 +361,13 @@ def _swarm(ev, scenario, seed_x, seed_rows, particles, generations, seed):
     take = order[:max(1, particles // 4)]
     x[:len(take)] = seed_x[take] + rng.normal(0, 0.1, (len(take), lo.size)) * (hi - lo)
     x = np.clip(x, lo, hi)
-    v = np.zeros_like(x)
-    pbest, pcost = x.copy(), np.full(particles, np.inf)
-    gbest, gcost, grow = seed_x[order[0]].copy(), seed_rows[order[0]]["cost"], seed_rows[order[0]]
-    for _ in range(generations):
-        rows = ev.run_all(scenario, decode(x, ev.space, ev.cfg.control_interval))
-        cost = np.array([r["cost"] for r in rows])
-        better = cost < pcost
-        pbest[better], pcost[better] = x[better], cost[better]
-        i = int(np.argmin(cost))
-        if cost[i] < gcost:
-            gbest, gcost, grow = x[i].copy(), cost[i], rows[i]
-        r1, r2 = rng.random(x.shape), rng.random(x.shape)
-        v = INERTIA * v + C_COGNITIVE * r1 * (pbest - x) + C_SOCIAL * r2 * (gbest - x)
-        x = np.clip(x + v, lo, hi)
-    return grow
+
+    def objective(pos):
+        rows = ev.run_all(scenario, decode(pos, ev.space, ev.cfg.control_interval))
+        return np.array([r["cost"] for r in rows]), rows
+
+    first = seed_rows[order[0]]
+    return swarm(objective, x, lo, hi, rng, generations, (seed_x[order[0]].copy(), first["cost"], first))[2]
 
 
 def _clearing_after_onset(scenario) -> float:

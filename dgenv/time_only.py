@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .headroom import INERTIA, C_COGNITIVE, C_SOCIAL, SEGMENTS, Evaluator, Schedules, decode, encode, seed_schedules
+from .headroom import SEGMENTS, Evaluator, Schedules, decode, encode, seed_schedules, swarm
 
 FORMAT, SCHEMA = "dgenv-time-only", 1
 SEED_CLEAR_S = 0.1                # the seeds' "trip at the clearing" time after the onset, s
@@ -74,20 +74,14 @@ def tune(env_name: str, n: int = 48, particles: int = 16, generations: int = 8, 
     if particles > 0 and generations > 0:
         x = lo + rng.random((particles, lo.size)) * (hi - lo)
         x[0] = best_x
-        v = np.zeros_like(x)
-        pbest, pcost = x.copy(), np.full(particles, np.inf)
-        for _ in range(generations):
-            c = _mean_costs(ev, scns, decode(x, space, ev.cfg.control_interval))
-            better = c < pcost
-            pbest[better], pcost[better] = x[better], c[better]
-            j = int(np.argmin(c))
-            if c[j] < best_c:
-                best_x, best_c = x[j].copy(), float(c[j])
-            r1, r2 = rng.random(x.shape), rng.random(x.shape)
-            v = INERTIA * v + C_COGNITIVE * r1 * (pbest - x) + C_SOCIAL * r2 * (best_x - x)
-            x = np.clip(x + v, lo, hi)
+
+        def objective(pos):
+            c = _mean_costs(ev, scns, decode(pos, space, ev.cfg.control_interval))
             if bar is not None:
                 bar.update(1)
+            return c, [None] * len(c)
+
+        best_x, best_c, _ = swarm(objective, x, lo, hi, rng, generations, (best_x, best_c, None))
     if bar is not None:
         bar.close()
     sched = decode(best_x[None, :], space, ev.cfg.control_interval)
