@@ -154,7 +154,7 @@ def islands(sim, scenario: int) -> list:
     """
     system = sim.system
     cond = sim._cond[scenario]
-    labels = system.net.components(np.array(cond.line_on, dtype=bool))
+    labels = system.islands(cond.line_on)
     out = {}
     for g in system.sync_slots:
         if cond.gen_on[g]:

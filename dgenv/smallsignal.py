@@ -195,7 +195,11 @@ def _points(target, scenarios=None, without=()) -> _Points:
         bad = [int(b) for b in scen if sim.status[b] != 0]
         if bad:
             raise ValueError(f"scenario: {bad[0]} has stopped ({sim.status_text(bad[0])}); nothing to linearise")
-        zp, vcp, _, _, gonp, zsp = sim._stack()
+        other = [int(b) for b in scen if sim.point[b] != 0]
+        if other:
+            raise ValueError(f"scenario: {other[0]} runs at operating point {int(sim.point[other[0]])} of the "
+                             f"Simulator (add_point); linearise a Simulator built on that point's system")
+        zp, vcp, _, _, gonp, zsp = sim._stack()[:6]
         return _Points(sim.system, sim.x[scen].copy(), sim.mach[scen], sim.exc[scen], sim.pss[scen], sim.gov[scen],
                        sim._cur[scen].astype(np.int64), (zp, vcp, gonp, zsp), sim.t,
                        [f"scenario {int(b)}" for b in scen])

@@ -23,11 +23,10 @@ the linearisation's state matrix ``A`` (SHA-256), its state names (SHA-256) and 
 largest), and the SHA-256 of the ANDES export of the case.
 
 ``tests/test_sim_fingerprint.py`` reruns the study and requires equal hashes: a refactor of
-the simulator must leave every trajectory bit-identical. Fastmath code may round differently
-on another CPU model, so the file records the CPU it was made on (LLVM host name); code
-compiled in the running process and the same code loaded from numba's cache can also differ in
-the last bits, so the stored file is made by a run that loads the cached kernels (run the script
-twice after an edit of the simulator: the first run compiles).
+the simulator must leave every trajectory bit-identical. Compiled code may round differently
+on another CPU model (its instruction set and math library), so the file records the CPU it
+was made on (LLVM host name). Kernels compiled in the running process and the same kernels
+loaded from numba's cache give the same bits (``dgenv.sim.jit``), and the test checks that too.
 
 Usage: ``python scripts/sim_fingerprint.py [OUT.json]`` (default: print to stdout).
 """

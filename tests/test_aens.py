@@ -57,7 +57,7 @@ def test_the_kept_zip_inverse_gives_the_fresh_newton_solution(cases):
         sim.advance(0.02)                                             # to t = 0.16 s, 30 ms after clearing
     iinj, v, nw = (w[0].copy() for w in sim._work[:3])
     assert nw[-1, 0] == 1.0                                           # an inverse is kept
-    zp, vcp, _, _, gonp, zsp = sim._stack()
+    zp, vcp, _, _, gonp, zsp = sim._stack()[:6]
     c, sys_ = sim._cur[0], sim.system
     x = sim.x[0]
     args = (x, sim.mach[0], sim.exc[0], sim.pss[0], sim.gov[0], zp[c], vcp[c], gonp[c], sys_.zip_si, sys_.zip_sp,

@@ -318,3 +318,56 @@ def test_unwinding_a_rotor_keeps_its_phasor(cases):
         sim.unwind_rotor("nope")
     with pytest.raises(ValueError, match="record='all'"):
         Simulator(cases("ieee37_3mt"), record="gens").unwind_rotor("MT1")
+
+
+@pytest.mark.parametrize("case, points", [
+    ("ieee37_3mt", [(1.0, 1.0, 1.0), (0.8, 0.9, 1.0), (1.0, 1.0, 1.5)]),
+    ("aens", [(1.0, 1.0, 1.0), (0.7, 1.0, 1.0)]),
+])
+def test_operating_points_in_one_batch_equal_their_own_simulators(case, points):
+    """Scenarios at different operating points advanced in one Simulator (``add_point``) give,
+    bit for bit, what a Simulator of each point gives: a line-to-ground fault (its shunt depends
+    on the point's sequence impedances), a generator trip and a parameter change on one."""
+    from dgenv.scenarios import system_for
+
+    systems = [system_for(case, *p) for p in points]
+    net = systems[0].net
+    a, c = (4, 5) if case == "ieee37_3mt" else (net.line_from[0], net.line_to[0])
+    a, c = (net.bus_ids[a], net.bus_ids[c]) if case == "aens" else (a, c)
+    gen = systems[0].gen_ids[0]
+
+    def load(sim, scenarios=None):
+        sim.add_events(line_fault(sim.system.net, a, c, 0.1, 0.2, "keep", code=1), scenarios=scenarios)
+        sim.add_events([GenSwitch(gen, 0.5, False)], scenarios=scenarios)
+
+    together = Simulator(systems[0], batch=2 * len(points), record="all")
+    assert [together.add_point(s) for s in systems[1:]] == list(range(1, len(points)))
+    together.reset(None, point=[k // 2 for k in range(2 * len(points))])
+    assert together.point.tolist() == [k // 2 for k in range(2 * len(points))]
+    load(together, scenarios=list(range(0, 2 * len(points), 2)))     # even scenarios disturbed
+    for _ in range(40):
+        together.advance(0.02)
+    tt = together.trajectory()
+    for k, s in enumerate(systems):
+        own = Simulator(s, batch=2, record="all")
+        load(own, scenarios=[0])
+        for _ in range(40):
+            own.advance(0.02)
+        to = own.trajectory()
+        for b in range(2):
+            np.testing.assert_array_equal(tt.delta[2 * k + b], to.delta[b])
+            np.testing.assert_array_equal(tt.vphasor[2 * k + b], to.vphasor[b])
+    assert not np.array_equal(tt.vt[0], tt.vt[2])                    # the points do differ
+
+
+def test_add_point_refuses_another_case_and_reset_a_point_it_lacks(cases):
+    from dgenv.scenarios import system_for
+
+    sim = Simulator(system_for("ieee37_3mt"), batch=2, record="gens")
+    with pytest.raises(ValueError, match="not an operating point of .*differ"):
+        sim.add_point(system_for("ieee37_2mt"))
+    with pytest.raises(TypeError, match="DynamicSystem"):
+        sim.add_point(cases("ieee37_3mt"))
+    with pytest.raises(ValueError, match=r"point must be an operating point index in \[0, 1\)"):
+        sim.reset([0], point=1)
+    assert sim.point.tolist() == [0, 0]

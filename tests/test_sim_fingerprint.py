@@ -4,17 +4,18 @@
 Every recorded array, the speed integral, the linearisation's state matrix and state names
 and the ANDES export must be bit-identical (equal SHA-256); the eigenvalues, whose last bits
 LAPACK may vary, agree to 1e-9 of the largest. On a CPU other than the one the file was made on
-(fastmath code may round differently there) the hashes are not compared; the statuses, steps
+(compiled code may round differently there) the hashes are not compared; the statuses, steps
 and largest values must still agree (to 1e-6). A deliberate change of behaviour regenerates
 the file: ``python scripts/sim_fingerprint.py tests/data/sim_fingerprint.json``.
 
-Code that numba compiles in the running process and the same code loaded from its on-disk
-cache can differ in the last bits (fastmath), so the fingerprint is taken in a subprocess and,
-if that run had to compile (it wrote to the cache), taken again from the cache; the stored file
-is made the same way.
+The fingerprint is taken twice in subprocesses that share an empty numba cache: the first
+compiles every kernel, the second loads them from the cache. Both must equal the stored file:
+the simulator's results may not depend on where its machine code came from (``dgenv.sim.jit``
+explains why the kernels are compiled without ``fastmath``).
 """
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -26,25 +27,29 @@ ROOT = Path(__file__).resolve().parents[1]
 STORED = ROOT / "tests" / "data" / "sim_fingerprint.json"
 
 
-def _cache_files() -> set:
-    out = subprocess.run([sys.executable, "-c", "import numba, dgenv.sim.jit; print(numba.config.CACHE_DIR)"],
-                         capture_output=True, text=True, check=True, cwd=ROOT).stdout.strip()
-    return {(p, p.stat().st_mtime_ns) for p in Path(out).rglob("*") if p.is_file()} if Path(out).exists() else set()
-
-
-def _fingerprint(tmp_path) -> dict:
-    out = tmp_path / "fingerprint.json"
-    for _ in range(2):
-        before = _cache_files()
-        subprocess.run([sys.executable, str(ROOT / "scripts" / "sim_fingerprint.py"), str(out)], check=True, cwd=ROOT)
-        if _cache_files() == before:           # loaded from the cache: the stored file's conditions
-            break
+def _fingerprint(out: Path, cache: Path) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "sim_fingerprint.py"), str(out)], check=True, cwd=ROOT,
+                   env=env)
     return json.loads(out.read_text())
 
 
 @pytest.fixture(scope="module")
-def both(tmp_path_factory):
-    return json.loads(STORED.read_text()), _fingerprint(tmp_path_factory.mktemp("fp"))
+def runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("fp")
+    compiled = _fingerprint(tmp / "compiled.json", tmp / "cache")
+    assert any((tmp / "cache").rglob("*.nbi")), "the first run wrote no cache"
+    return compiled, _fingerprint(tmp / "cached.json", tmp / "cache")
+
+
+@pytest.fixture(scope="module")
+def both(runs):
+    return json.loads(STORED.read_text()), runs[1]
+
+
+def test_compiled_and_cached_kernels_give_the_same_bits(runs):
+    compiled, cached = runs
+    assert compiled == cached
 
 
 def test_same_cases(both):

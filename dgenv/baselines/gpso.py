@@ -358,7 +358,7 @@ def _islanded(system, cond) -> str:
     """Why ``cond`` has no common-frequency equilibrium by its topology ("" if it may have one):
     an on-line synchronous machine cut off from the infinite bus, or, without one, the machines
     split into several islands."""
-    labels = system.net.components(np.array(cond.line_on, dtype=bool))
+    labels = system.islands(cond.line_on)
     sync = [g for g in system.sync_slots if cond.gen_on[g]]
     if len(system.infinite_bus):
         live = set(labels[system.infinite_bus].tolist())

@@ -100,7 +100,7 @@ def _batched(case: str, num_envs: int, steps: int, seed: int, version: int = 0, 
         kernel[0] += time.perf_counter() - t
 
     ended = 0
-    sims = list(vec.core.sims.values())
+    sims = list(vec.core.pools.values())
     for e in sims:
         e.sim._run = timed
     try:

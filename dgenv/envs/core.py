@@ -1,12 +1,12 @@
 """Batched episode core shared by the PettingZoo, Gymnasium and vector environments.
 
-:class:`EpisodeCore` runs ``N`` episode slots of one case. It holds one
-:class:`~dgenv.sim.engine.Simulator` of batch ``N`` per operating point present (a scenario's
-load, dispatch and substation strength define a different initialised system, and one
-Simulator holds one system); slot ``b`` of an episode at operating point ``op`` is scenario
-``b`` of that Simulator and is parked (``Simulator.park``) in every other one, so each control
-interval costs one compiled call per operating point in use. Episodes that start while
-others run begin at the Simulator's present time: their disturbances are shifted by it.
+:class:`EpisodeCore` runs ``N`` episode slots of one case. A scenario's load, dispatch and
+substation strength define its operating point, an initialised system of its own; the core
+holds one :class:`~dgenv.sim.engine.Simulator` of batch ``N`` per integration step in use (in
+practice one), with every operating point met registered in it (``Simulator.add_point``), so
+each control interval costs one compiled call whatever the mix of operating points. Slot ``b``
+is scenario ``b`` of that Simulator. Episodes that start while others run begin at the
+Simulator's present time: their disturbances are shifted by it.
 
 Only RL interface code lives here: actions become controller parameter rows and breaker
 events (``set_online``, ``resynchronise``), the engine integrates, and the records become
@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from ..sim import layout as L
-from ..sim.engine import ST_OK, ST_PARKED, STEP_CANDIDATES, Simulator, choose_step
+from ..sim.engine import ST_OK, ST_PARKED, STEP_CANDIDATES, Simulator, choose_step, initial_outputs
 from . import _fast
 from .defaults import CASE_BUS_TIE
 from .observation import ObservationSpec
@@ -38,7 +38,6 @@ VERDICT_LOS, VERDICT_COLLAPSE, VERDICT_DIVERGED = "loss of synchronism", "voltag
 VERDICT_ALL_OFF, VERDICT_FREQ = "all DGs disconnected", "frequency out of range"
 BREAKER_OPEN, BREAKER_CLOSE = 0.5, -0.5     # continuous breaker channel thresholds
 SYNC_DF_HZ, SYNC_DV_PU, SYNC_DPHI_DEG = 0.3, 0.10, 20.0   # IEEE 1547-2018 Table 5, 0-500 kVA
-MAX_SIMULATORS = 32                 # idle Simulators kept for reuse (one per operating point)
 
 
 def _number(name, value, low=None, high=None, integer=False, strict_low=False):
@@ -200,7 +199,7 @@ def _island_rows(system, cond):
     others; ``bus_lab``: the label of every machine's bus; ``lab_inf``: whether that island
     holds the infinite bus.
     """
-    labels = system.net.components(np.array(cond.line_on, dtype=bool))
+    labels = system.islands(cond.line_on)
     gen_on = np.array(cond.gen_on, dtype=bool)
     inf = set(labels[system.infinite_bus].tolist())
     bus_lab = labels[system.gen_bus].astype(np.int64)
@@ -212,35 +211,32 @@ def _island_rows(system, cond):
     return lab, bus_lab, lab_inf
 
 
-class _SimEntry:
-    """One Simulator (one operating point) and what the core keeps about it."""
+class _Pool:
+    """The Simulator of one integration step (every operating point at that step, each added
+    with ``add_point``) and the island rows of its network conditions."""
 
-    def __init__(self, core, op, system):
+    def __init__(self, core, system, dt):
         cfg = core.cfg
-        self.k0_default = None         # whether the initial setting is the case's own (EpisodeCore)
-        dt = cfg.dt
-        if dt is None:
-            h0 = choose_step(system)
-            dt = next((h for h in STEP_CANDIDATES if h <= h0 + 1e-12 and
-                       abs(cfg.obs_sample_period / h - round(cfg.obs_sample_period / h)) < 1e-9),
-                      STEP_CANDIDATES[-1])
         every = _multiple("obs_sample_period", cfg.obs_sample_period, dt, "dt")
         record = "all" if core.record_all else "gens"
-        self.op, self.system = op, system
+        self.system = system                # point 0 (every point shares its buses, lines and machines)
         self.sim = Simulator(system, batch=core.n, dt=dt, record=record, record_every=every,
                              parallel=cfg.num_threads > 1)
-        tr0 = self.sim.trajectory()
-        slots = core.machine_slots
-        self.init = np.stack([tr0.vt[0, 0, slots], tr0.omega[0, 0, slots], tr0.pe[0, 0, slots],
-                              tr0.qe[0, 0, slots]])                                   # (4, A)
         self.sim.park(None)
-        self.active = np.zeros(core.n, dtype=bool)
-        self.events = {}                  # id(scenario) -> (scenario, its event actions on this system)
+        self.active = np.zeros(core.n, dtype=bool)     # slots running in this Simulator
+        self.points = {}                    # operating point key -> index in the Simulator
         ng = system.ng
         self.known = np.zeros(0, dtype=bool)
         self.lab = np.zeros((0, ng), dtype=np.int64)
         self.bus_lab = np.zeros((0, ng), dtype=np.int64)
         self.lab_inf = np.zeros((0, ng), dtype=bool)
+
+    def point(self, op, system) -> int:
+        """The Simulator's index of operating point ``op`` (``system``), added on first use."""
+        k = self.points.get(op)
+        if k is None:
+            k = self.points[op] = 0 if not self.points and system is self.system else self.sim.add_point(system)
+        return k
 
     def ensure(self, bs):
         """Make sure the island rows of the present condition of scenarios ``bs`` are known."""
@@ -270,6 +266,49 @@ class _SimEntry:
                 self.lab[pid], self.bus_lab[pid], self.lab_inf[pid] = _island_rows(self.system,
                                                                                     self.sim._cond[int(bs[i])])
                 self.known[pid] = True
+
+
+class _SimEntry:
+    """One operating point: its system, its index in the Simulator of its step (``pool``) and
+    what the core keeps about it (initial outputs, the scenarios' event actions)."""
+
+    def __init__(self, core, op, system):
+        cfg = core.cfg
+        self.k0_default = None         # whether the initial setting is the case's own (EpisodeCore)
+        dt = cfg.dt
+        if dt is None:
+            h0 = choose_step(system)
+            dt = next((h for h in STEP_CANDIDATES if h <= h0 + 1e-12 and
+                       abs(cfg.obs_sample_period / h - round(cfg.obs_sample_period / h)) < 1e-9),
+                      STEP_CANDIDATES[-1])
+        pool = core.pools.get(dt)
+        if pool is None:
+            _multiple("obs_sample_period", cfg.obs_sample_period, dt, "dt")
+            pool = core.pools[dt] = _Pool(core, system, dt)
+        self.op, self.system, self.pool, self.sim = op, system, pool, pool.sim
+        self.point = pool.point(op, system)
+        vt, omega, pe, qe = initial_outputs(system)
+        slots = core.machine_slots
+        self.init = np.stack([vt[slots], omega[slots], pe[slots], qe[slots]])        # (4, A)
+        self.events = {}                  # id(scenario) -> (scenario, its event actions on this system)
+
+    @property
+    def lab(self):
+        return self.pool.lab
+
+    @property
+    def bus_lab(self):
+        return self.pool.bus_lab
+
+    @property
+    def lab_inf(self):
+        return self.pool.lab_inf
+
+    def ensure(self, bs):
+        self.pool.ensure(bs)
+
+    def tables(self, bs):
+        return self.pool.tables(bs)
 
 
 class _threads:
@@ -354,13 +393,15 @@ class EpisodeCore:
                               float(cfg.allow_reconnect), cfg.control_interval, float(self.has_inf),
                               *speed, float(cfg.agent_death),
                               float(cfg.failure_shared)])           # the constants of _fast.post_step
-        self.sims = OrderedDict()
+        self.sims = OrderedDict()          # operating point key -> _SimEntry
+        self.pools = {}                    # integration step -> _Pool (its Simulator)
         self._alloc()
 
     # ---------------- state ----------------
     def _alloc(self):
         n, A, W = self.n, self.A, self.cfg.obs_window
         self.entry = [None] * n
+        self._entry_code = np.full(n, -1, dtype=np.int64)   # index of self.entry[b] in self.sims
         self.scenario = np.full(n, None, dtype=object)
         self.t_dist = np.full(n, np.inf)
         self.steps = np.zeros(n, dtype=np.int64)
@@ -399,42 +440,52 @@ class EpisodeCore:
         op = scenario.operating_point
         e = self.sims.get(op)
         if e is None:
-            if len(self.sims) >= MAX_SIMULATORS:
-                idle = next((k for k, v in self.sims.items() if not v.active.any()), None)
-                if idle is not None:
-                    del self.sims[idle]
-            e = self.sims[op] = _SimEntry(self, op, scenario.system())
-            if e.system.gen_ids != self.system0.gen_ids:
+            system = scenario.system()
+            if system.gen_ids != self.system0.gen_ids:
                 raise ValueError(f"scenario {scenario.id}: its operating point changes the machines of the case")
-        else:
-            self.sims.move_to_end(op)
+            e = self.sims[op] = _SimEntry(self, op, system)
+            e.code = len(self.sims) - 1
         return e
+
+    def release(self) -> None:
+        """Drop the Simulators (``close``): the next episode builds them again."""
+        self.sims.clear()
+        self.pools.clear()
+        self.entry = [None] * self.n
+        self._entry_code[:] = -1
 
     def reset_slots(self, slots, scenarios) -> None:
         """Start a new episode of ``scenarios[i]`` in slot ``slots[i]``."""
         slots = [int(b) for b in slots]
         cfg = self.cfg
-        by_entry = {}
+        by_entry, by_pool = {}, {}
         for b, scn in zip(slots, scenarios):
             e = self._entry_for(scn)
             old = self.entry[b]
-            if old is not None and old is not e and old.active[b]:
+            if old is not None and old.pool is not e.pool and old.pool.active[b]:
                 old.sim.park([b])
-                old.active[b] = False
+                old.pool.active[b] = False
             self.entry[b] = e
+            self._entry_code[b] = e.code
             self.scenario[b] = scn
             by_entry.setdefault(id(e), (e, []))[1].append(b)
-        for e, bs in by_entry.values():
-            others = e.active.copy()
+            group = by_pool.setdefault(id(e.pool), (e.pool, [], []))
+            group[1].append(b)
+            group[2].append(e.point)
+        for pool, bs, pts in by_pool.values():
+            others = pool.active.copy()
             others[bs] = False
-            if not others.any():
-                e.sim.reset(None)
+            if not others.any():            # nothing else runs: the whole batch starts at t = 0
+                point = pool.sim.point
+                point[bs] = pts
+                pool.sim.reset(None, point=point)
                 idle = np.flatnonzero(~np.isin(np.arange(self.n), bs))
                 if idle.size:
-                    e.sim.park(idle)
+                    pool.sim.park(idle)
             else:
-                e.sim.reset(bs)
-            e.active[bs] = True
+                pool.sim.reset(bs, point=np.array(pts, dtype=np.int64))
+            pool.active[bs] = True
+        for e, bs in by_entry.values():
             t0 = e.sim.t
             same = {}
             for b in bs:
@@ -463,9 +514,9 @@ class EpisodeCore:
             bs = np.array(bs)
             if self.discrete:
                 if not self._initial_is_default(e):     # reset already put the case's settings back
-                    self._write_settings(e, bs, np.full((len(bs), self.A), k0))
+                    self._write_settings(e.sim, bs, np.full((len(bs), self.A), k0))
             else:
-                self.params[bs] = self._params_in_force(e, bs)
+                self.params[bs] = self._params_in_force(e.sim, bs)
         if self.record_all:
             for e, bs in by_entry.values():
                 self.vbus[bs] = e.system.pf.v
@@ -480,9 +531,8 @@ class EpisodeCore:
                 self._pss_table[:, self.cfg.initial_setting], e.system.pss[self.machine_slots]))
         return e.k0_default
 
-    def _write_settings(self, e, bs, k):
-        """Write setting ``k[i, a]`` (>= 0) of agent ``a`` into scenario ``bs[i]`` of ``e``."""
-        sim = e.sim
+    def _write_settings(self, sim, bs, k):
+        """Write setting ``k[i, a]`` (>= 0) of agent ``a`` into scenario ``bs[i]`` of ``sim``."""
         if self._pss_table is not None:
             _fast.write_pss_settings(sim.pss, np.asarray(bs, dtype=np.int64), self.machine_slots, self._pss_table,
                                      np.asarray(k, dtype=np.int64))
@@ -498,9 +548,8 @@ class EpisodeCore:
             else:
                 sim.mach[bs[sel][:, None], g, _SOFC_COLS] = rows
 
-    def _write_params(self, e, bs, x):
-        """Write the scaled parameters ``x`` (``(n, A, Pmax)`` in [-1, 1]) into ``e``."""
-        sim = e.sim
+    def _write_params(self, sim, bs, x):
+        """Write the scaled parameters ``x`` (``(n, A, Pmax)`` in [-1, 1]) into scenarios ``bs`` of ``sim``."""
         val = self.lo + 0.5 * (x + 1.0) * (self.hi - self.lo)
         for a in range(self.A):
             g = self.machine_slots[a]
@@ -513,20 +562,20 @@ class EpisodeCore:
             else:
                 sim.mach[bs[:, None], g, _SOFC_COLS] = v[:, :4]
 
-    def _params_in_force(self, e, bs):
+    def _params_in_force(self, sim, bs):
         """The controller parameters in force, scaled to [-1, 1] (``(n, A, Pmax)``)."""
         out = np.zeros((len(bs), self.A, self.Pmax))
         for a in range(self.A):
             g = self.machine_slots[a]
             if self.model[a] == "IEEEST":
-                p = e.sim.pss[bs, g]
+                p = sim.pss[bs, g]
                 t1, t2 = p[:, L.P_T1], p[:, L.P_T2]
                 with np.errstate(divide="ignore", invalid="ignore"):
                     gamma = np.where(t2 > 0, t1 / t2, 1.0)
                     sigma = np.where(t1 * t2 > 0, 1.0 / np.sqrt(t1 * t2), self.hi[a, 2])
                 v = np.stack([p[:, L.P_KS] * p[:, L.P_ON], gamma, sigma], axis=1)
             else:
-                v = e.sim.mach[bs, g][:, _SOFC_COLS]
+                v = sim.mach[bs, g][:, _SOFC_COLS]
             k = v.shape[1]
             out[:, a, :k] = np.clip(2.0 * (v - self.lo[a, :k]) / (self.hi[a, :k] - self.lo[a, :k]) - 1.0, -1.0, 1.0)
         return out
@@ -633,32 +682,33 @@ class EpisodeCore:
             invalid, disc, reco = self.apply_continuous(idx, actions)
         disc &= self.connected
         switching = disc.any() or reco.any()
-        groups = self._groups(idx)
-        for e, bs in groups:
+        pools = self._pool_groups(self._groups(idx))
+        for pool, bs, _ in pools:
+            sim = pool.sim
             if self.discrete:
                 kb = k[bs]
                 if (kb >= 0).any():
-                    self._write_settings(e, bs, kb)
+                    self._write_settings(sim, bs, kb)
             else:
-                self._write_params(e, bs, self.params[bs])
-            self._write_levers(e, bs)
+                self._write_params(sim, bs, self.params[bs])
+            self._write_levers(sim, bs)
             if switching:
                 if self.iso_action >= 0:
                     cut = bs[self.isolating[bs].any(axis=1)]
                     if cut.size:
-                        e.sim.add_actions([(0.0, ("line", self.tie, False))], scenarios=cut, t0=e.sim.t)
+                        sim.add_actions([(0.0, ("line", self.tie, False))], scenarios=cut, t0=sim.t)
                         self.tie_open[cut] = True
                 for a in range(A):
                     off = bs[disc[bs, a]]
                     if off.size:
-                        e.sim.set_online(self.agents[a], False, scenarios=off)
+                        sim.set_online(self.agents[a], False, scenarios=off)
                     on = bs[reco[bs, a]]
                     if on.size:
                         if self.is_sofc[a]:
-                            e.sim.resynchronise(self.agents[a], scenarios=on)
+                            sim.resynchronise(self.agents[a], scenarios=on)
                         else:
-                            e.sim.unwind_rotor(self.agents[a], scenarios=on)
-                        e.sim.set_online(self.agents[a], True, scenarios=on)
+                            sim.unwind_rotor(self.agents[a], scenarios=on)
+                        sim.set_online(self.agents[a], True, scenarios=on)
         live = self.alive.copy()
         if switching:
             _fast.apply_switching(idx, disc, reco, self.connected, self.off_since, self.les, self.steps,
@@ -671,17 +721,18 @@ class EpisodeCore:
         done = self.done.copy()
         ms = self.machine_slots
         with _threads(cfg.num_threads) if cfg.num_threads > 1 else contextlib.nullcontext():
-            for e, bs in groups:
-                tr = e.sim.advance(cfg.control_interval, keep=False)
-                sim = e.sim
-                e.ensure(bs)
+            for pool, bs, members in pools:
+                tr = pool.sim.advance(cfg.control_interval, keep=False)
+                sim = pool.sim
+                pool.ensure(bs)
                 stopped = (sim.status != ST_OK) & (sim.status != ST_PARKED)
                 _fast.post_step(bs, tr.vt, tr.omega, tr.pe, tr.qe, tr.delta, sim.j_speed, stopped, sim._cur,
-                                e.lab, e.lab_inf, ms, self.connected, disc, live, self.j_prev, self.j_lca, self.win,
-                                self.under, self.over, self.collapse_t, self.freq_t, self.angle, self.sep_deg,
-                                self.steps, self.alive, *_ENVELOPE, self._par, reward, term, trunc, outside, verdict,
-                                done)
-                self._after_advance(e, bs, tr)
+                                pool.lab, pool.lab_inf, ms, self.connected, disc, live, self.j_prev, self.j_lca,
+                                self.win, self.under, self.over, self.collapse_t, self.freq_t, self.angle,
+                                self.sep_deg, self.steps, self.alive, *_ENVELOPE, self._par, reward, term, trunc,
+                                outside, verdict, done)
+                for e, ebs in members:
+                    self._after_advance(e, ebs, tr)
                 if self.record_all:
                     vb = tr.vphasor[bs, -1]
                     ok = np.all(np.isfinite(vb), axis=1)
@@ -695,18 +746,18 @@ class EpisodeCore:
             if verdict[b] == _fast.V_DIVERGED:
                 self.status_text[b] = self.entry[b].sim.status_text(int(b))
         ended = idx[done[idx]]
-        for e, bs in self._groups(ended) if ended.size else ():
-            e.sim.park(bs)                      # an ended episode costs nothing until its slot is reset
-            e.active[bs] = False
+        for pool, bs, _ in self._pool_groups(self._groups(ended)) if ended.size else ():
+            pool.sim.park(bs)                   # an ended episode costs nothing until its slot is reset
+            pool.active[bs] = False
         if self.discrete or cfg.allow_reconnect:
             self._update_masks(idx)
         stepped = np.zeros(n, dtype=bool)
         stepped[idx] = True
         return self._finish_step(idx, StepResult(reward, term, trunc, invalid, outside, stepped))
 
-    def _write_levers(self, e, bs) -> None:
-        """Write references other than the stabiliser settings into ``e`` before it advances
-        (none here; the v1 core's fuel and voltage references)."""
+    def _write_levers(self, sim, bs) -> None:
+        """Write references other than the stabiliser settings into scenarios ``bs`` of ``sim``
+        before it advances (none here; the v1 core's fuel and voltage references)."""
 
     def _after_advance(self, e, bs, tr) -> None:
         """Read the interval's records ``tr`` of slots ``bs`` of ``e`` (nothing here; v1: its cost)."""
@@ -715,15 +766,31 @@ class EpisodeCore:
         """The step's result (unchanged here; the v1 core puts its cost reward in)."""
         return res
 
-    def _groups(self, idx):
-        """``[(entry, slots), ...]``: the Simulators the slots ``idx`` run in, with their slots."""
-        first = self.entry[idx[0]]
-        if len(self.sims) == 1 or all(self.entry[b] is first for b in idx):
-            return [(first, idx)]
+    def _pool_groups(self, groups):
+        """``[(pool, slots, [(entry, its slots), ...]), ...]``: the entries of ``groups``
+        (:meth:`_groups`) gathered by the Simulator they run in."""
+        if len(self.pools) == 1 or len(groups) == 1:
+            pool = groups[0][0].pool
+            bs = groups[0][1] if len(groups) == 1 else np.sort(np.concatenate([b for _, b in groups]))
+            return [(pool, bs, groups)]
         out = {}
-        for b in idx:
-            out.setdefault(id(self.entry[b]), (self.entry[b], []))[1].append(b)
-        return [(e, np.array(p, dtype=np.int64)) for e, p in out.values()]
+        for e, bs in groups:
+            out.setdefault(id(e.pool), (e.pool, []))[1].append((e, bs))
+        return [(pool, np.sort(np.concatenate([bs for _, bs in members])), members)
+                for pool, members in out.values()]
+
+    def _groups(self, idx):
+        """``[(entry, slots), ...]``: the operating points of the slots ``idx`` (in the order
+        the core met them), each with its slots in the order of ``idx``."""
+        idx = np.asarray(idx, dtype=np.int64)
+        codes = self._entry_code[idx]
+        if len(self.sims) == 1 or (codes == codes[0]).all():
+            return [(self.entry[idx[0]], idx)]
+        order = np.argsort(codes, kind="stable")
+        sc = codes[order]
+        cut = np.flatnonzero(sc[1:] != sc[:-1]) + 1
+        lo, hi = np.concatenate(([0], cut)), np.concatenate((cut, [idx.size]))
+        return [(self.entry[idx[order[a]]], idx[order[a:b]]) for a, b in zip(lo.tolist(), hi.tolist())]
 
     # ---------------- observations ----------------
     def local_obs(self, emergency: bool = None) -> np.ndarray:

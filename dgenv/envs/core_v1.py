@@ -197,8 +197,7 @@ class EpisodeCoreV1(EpisodeCore):
                               self.win[:, :, 1, -1] * self.fn[None, :])
 
     # ---------------- step hooks ----------------
-    def _write_levers(self, e, bs) -> None:
-        sim = e.sim
+    def _write_levers(self, sim, bs) -> None:
         _fast_v1.write_levers(np.asarray(bs, dtype=np.int64), self._slots, self._fam_f, self._col_f, self._fam_v,
                               self._col_v, self._cap_col, sim.gov, sim.exc, sim.mach, self.fuel_ref, self.fuel_target,
                               self.ref0, self.floor, self.rate, self.cfg.control_interval, self.vref0,
@@ -241,16 +240,16 @@ class EpisodeCoreV1(EpisodeCore):
         """The reconnect column of the disconnected live agents of slots ``idx``: the conditions
         of ``EpisodeCore._sync_ok`` (delay, IEEE 1547-2018 Table 5 synchro-check), compiled."""
         cfg = self.cfg
-        for e, bs in self._groups(idx):
+        for pool, bs, _ in self._pool_groups(self._groups(idx)):
             if not (self.alive[bs] & ~self.connected[bs]).any():
                 continue
-            e.ensure(bs)
-            sim = e.sim
+            pool.ensure(bs)
+            sim = pool.sim
             _fast_v1.sync_column(np.asarray(bs, dtype=np.int64), self.alive, self.connected, self.steps,
                                  self.off_since, cfg.control_interval, cfg.reconnect_delay, sim.status, ST_OK,
-                                 self.is_sofc, self._slots, sim._cur, e.lab, e.bus_lab, e.lab_inf, self.omega_all,
-                                 sim.x, sim.mach, self.vbus, e.system.gen_bus.astype(np.int64), self.win, self.fn,
-                                 _EMF_COLS, _SYNC_LIMITS, self.mask, self.K + 2)
+                                 self.is_sofc, self._slots, sim._cur, pool.lab, pool.bus_lab, pool.lab_inf,
+                                 self.omega_all, sim.x, sim.mach, self.vbus, pool.system.gen_bus.astype(np.int64),
+                                 self.win, self.fn, _EMF_COLS, _SYNC_LIMITS, self.mask, self.K + 2)
 
     def flat_masks(self) -> np.ndarray:
         """The v1 masks of every slot, ``(N, A, sum(nvec))`` int8: per agent the four

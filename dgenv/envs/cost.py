@@ -125,8 +125,7 @@ def update_held(held: np.ndarray, v: np.ndarray, period: float) -> None:
 def dead_load_mw(system, cond) -> float:
     """Load (MW, motors included) on buses whose island has no source in network state ``cond``
     (a ``Condition`` of :mod:`dgenv.sim.system`: lines, load scales and machines switched in)."""
-    net = system.net
-    labels = net.components(np.array(cond.line_on, dtype=bool))
+    labels = system.islands(cond.line_on)
     gen_on = np.array(cond.gen_on, dtype=bool)
     live = set(labels[system.infinite_bus].tolist()) | set(labels[system.gen_bus[gen_on]].tolist())
     return _load_mw(system, cond, lambda i: labels[i] not in live)
@@ -134,7 +133,7 @@ def dead_load_mw(system, cond) -> float:
 
 def blackout_load_mw(system, cond) -> float:
     """Load (MW) of every island without the infinite bus in ``cond`` (what a failure there loses)."""
-    labels = system.net.components(np.array(cond.line_on, dtype=bool))
+    labels = system.islands(cond.line_on)
     grid = set(labels[system.infinite_bus].tolist())
     return _load_mw(system, cond, lambda i: labels[i] not in grid)
 

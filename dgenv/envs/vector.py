@@ -3,9 +3,9 @@
 :class:`DGVectorEnv` runs ``num_envs`` episodes of the centralised view
 (:class:`~dgenv.envs.centralised.CentralisedEnv`: same spaces, rewards, episode ends and info
 keys, as arrays over the environments) on one :class:`~dgenv.envs.core.EpisodeCore`: every
-control interval is one batched ``Simulator.advance`` per operating point in use (environments
-whose scenarios share an operating point share a Simulator; the others' slots are parked
-there), followed by compiled bookkeeping over the batch.
+control interval is one batched ``Simulator.advance`` for every slot, whatever operating points
+their scenarios run at (each point is registered in the one Simulator), followed by compiled
+bookkeeping over the batch.
 
 Autoreset: ``AutoresetMode.NEXT_STEP`` (Gymnasium's default): the step after an environment's
 episode ended resets it (its action is ignored) and returns the first observation of the new
@@ -307,4 +307,4 @@ class DGVectorEnv(VectorEnv):
         self._slot_attrs[name] = tuple(vals)
 
     def close_extras(self, **kwargs):
-        self.core.sims.clear()
+        self.core.release()

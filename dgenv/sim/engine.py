@@ -86,7 +86,7 @@ def _time_of(timed_action):
 
 @jit
 def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-               zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
+               zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
                rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop,
                sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
     """``kernel.run_batch`` in the calling thread, one scenario after the other.
@@ -98,7 +98,7 @@ def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, 
         if skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
             continue
         c, s, ts = _run_one(b, x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-                            zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
+                            zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
                             rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc,
                             sc_i, sc_v, sc_n, sc_w, sc_o, sc_m)
         cur[b] = c
@@ -108,23 +108,26 @@ def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, 
 
 
 @jit
-def _reset_rows(b, x, x0, mach, mach0, exc, exc0, pss, pss0, gov, gov0, status, t_stop, j_speed, iinj, nw, cur, k0):
+def _reset_rows(b, pt, x, x0, mach, mach0, exc, exc0, pss, pss0, gov, gov0, status, t_stop, j_speed, iinj, nw,
+                cur, k0):
     """:meth:`Simulator.reset` of the scenarios ``b`` in one compiled pass: states and parameter
-    rows back to the system's, status and stop time cleared, ``j_speed`` zeroed, the network
-    scratch invalidated (the ZIP solution starts afresh), network condition ``k0``."""
+    rows back to those of operating point ``pt[i]`` (``x0[pt[i]]`` ...), status and stop time
+    cleared, ``j_speed`` zeroed, the network scratch invalidated (the ZIP solution starts
+    afresh), network condition ``k0[pt[i]]`` (that point's initial condition)."""
     for i in range(b.shape[0]):
         r = b[i]
-        x[r] = x0
-        mach[r] = mach0
-        exc[r] = exc0
-        pss[r] = pss0
-        gov[r] = gov0
+        p = pt[i]
+        x[r] = x0[p]
+        mach[r] = mach0[p]
+        exc[r] = exc0[p]
+        pss[r] = pss0[p]
+        gov[r] = gov0[p]
         status[r] = ST_OK
         t_stop[r] = np.nan
         j_speed[r] = 0.0
         iinj[r] = 0.0
         nw[r] = 0.0
-        cur[r] = k0
+        cur[r] = k0[p]
 
 
 RK4_REAL_BOUND = 2.785   # RK4 is stable for a real eigenvalue lambda < 0 while h*|lambda| <= 2.785
@@ -241,6 +244,37 @@ def choose_step(system) -> float:
     return STEP_CANDIDATES[-1]
 
 
+def initial_outputs(system: DynamicSystem) -> tuple:
+    """``(vt, omega, pe, qe)`` of every machine slot at the system's initial point, pu, shape
+    ``(ng,)`` each: what a :class:`Simulator` of ``system`` records at t = 0."""
+    z, vc, zo, vco, gon, zscale = system.reduce(system.initial_condition())
+    rec = [np.zeros((1, system.ng)) for _ in range(5)]
+    record_point(system.x0, system.mach, system.exc, system.pss, system.gov, z, vc, gon, system.zip_si,
+                 system.zip_sp, zscale, system.zip_vmin, zo, vco, *rec, np.zeros((1, 0), dtype=np.complex128))
+    _, omega, vt, pe, qe = (r[0] for r in rec)
+    return vt, omega, pe, qe
+
+
+def _structure_difference(a: DynamicSystem, b: DynamicSystem):
+    """The first difference in structure between two systems (what a Simulator's scenarios must
+    share: buses, lines, machines and their models, controllers, injection buses and the load
+    model's threshold), as a phrase; None when ``b`` is an operating point of ``a``'s case."""
+    checks = (("bus ids", list(a.net.bus_ids), list(b.net.bus_ids)),
+              ("line ids", list(a.net.line_ids), list(b.net.line_ids)),
+              ("machines", list(a.gen_ids), list(b.gen_ids)),
+              ("controllers", sorted(a.slot_of, key=repr), sorted(b.slot_of, key=repr)),
+              ("infinite buses", a.infinite_bus.tolist(), b.infinite_bus.tolist()),
+              ("ZIP-load buses", a.zip_bus.tolist(), b.zip_bus.tolist()),
+              ("load model vmin", float(a.zip_vmin), float(b.zip_vmin)),
+              ("machine models", a.mach[:, L.M_KIND].tolist(), b.mach[:, L.M_KIND].tolist()),
+              ("exciter models", a.exc[:, L.E_TYPE].tolist(), b.exc[:, L.E_TYPE].tolist()),
+              ("governor models", a.gov[:, L.G_TYPE].tolist(), b.gov[:, L.G_TYPE].tolist()))
+    for what, x, y in checks:
+        if x != y:
+            return f"its {what} differ"
+    return None
+
+
 class Simulator:
     """Batched transient-stability simulation of one case.
 
@@ -299,9 +333,15 @@ class Simulator:
         self._trans = {}               # (pool id, action) -> pool id after the action
         self._validated = set()        # (pool id, action sequence) pairs add_events has checked
         self._stacked = None
-        c0 = self._cond0 = sys_.initial_condition()
+        self._systems = [sys_]         # the operating points (add_point); point 0 is ``system``
+        self._point = np.zeros(batch, dtype=np.int64)  # each scenario's operating point
+        self._pool_point = []          # operating point of each pool entry
+        c0 = sys_.initial_condition()
+        self._cond0 = [c0]             # initial condition of each point
+        self._k0 = np.array([self._pool_id(c0, 0)], dtype=np.int64)   # its pool id
+        self._point_rows = self._stack_points()
         self._cond = [c0] * batch
-        self._cur = np.full(batch, self._pool_id(c0), dtype=np.int64)
+        self._cur = np.full(batch, self._k0[0], dtype=np.int64)
         self._cond_k = [int(self._cur[0])] * batch     # pool id of self._cond[b]
         self._pending = [[] for _ in range(batch)]
         self._chunks = []
@@ -313,6 +353,46 @@ class Simulator:
     def t(self) -> float:
         """Simulated time, s (an integer number of steps)."""
         return self._step * self.dt
+
+    @property
+    def point(self) -> np.ndarray:
+        """The operating point of each scenario (indices of :meth:`add_point`; 0: ``system``), a copy."""
+        return self._point.copy()
+
+    # ---------------- operating points ----------------
+    def add_point(self, system: DynamicSystem) -> int:
+        """Register another operating point of the same case; return its index.
+
+        ``system``: a :class:`DynamicSystem` with the buses, lines, machines, controllers and
+        ZIP-load buses of :attr:`system` (the same case at another loading, dispatch or source
+        impedance, as ``dgenv.scenarios.system_for`` builds it) whose fastest mode the step
+        ``dt`` integrates stably. ``reset(scenarios, point=k)`` starts scenarios from point
+        ``k``'s initial state, parameters and network; one :meth:`advance` integrates the
+        scenarios of every point together (each with its own point's network matrices and load
+        constants), with the results each would give in a Simulator of its own point.
+        """
+        if not isinstance(system, DynamicSystem):
+            raise TypeError(f"add_point: expected a DynamicSystem, got {type(system).__name__}")
+        diff = _structure_difference(self.system, system)
+        if diff is not None:
+            raise ValueError(f"add_point: {system.case.name} is not an operating point of "
+                             f"{self.system.case.name}: {diff}")
+        h_max, mode = step_limit(system)
+        if self.dt > h_max:
+            raise ValueError(f"add_point: dt = {self.dt:g} s is above the integrator's (RK4) stability limit "
+                             f"{h_max:.4g} s at this operating point, set by its fastest mode: {mode}")
+        k = len(self._systems)
+        self._systems.append(system)
+        c0 = system.initial_condition()
+        self._cond0.append(c0)
+        self._k0 = np.append(self._k0, self._pool_id(c0, k))
+        self._point_rows = self._stack_points()
+        return k
+
+    def _stack_points(self) -> tuple:
+        """``(x0, mach, exc, pss, gov)`` of every operating point, stacked ``(P, ng, ...)``."""
+        return tuple(np.stack([getattr(s_, name) for s_ in self._systems])
+                     for name in ("x0", "mach", "exc", "pss", "gov"))
 
     # ---------------- configuration ----------------
     def _scenarios(self, scenarios) -> np.ndarray:
@@ -373,7 +453,10 @@ class Simulator:
         checking (once per starting condition and sequence) that every action applies."""
         if not acts:
             return
-        key = (self._cond_k[0], tuple([a for _, a in acts]))
+        targets = self._scenario_list(scenarios)
+        if not targets:
+            return
+        key = (self._cond_k[targets[0]], tuple([a for _, a in acts]))
         if key not in self._validated:           # validates ids before anything is written
             probe = key[0]
             for action in key[1]:
@@ -382,7 +465,7 @@ class Simulator:
         pending = self._pending                  # one list object per scenario: extended in place
         t_first = acts[0][0]
         single = acts[0] if len(acts) == 1 else None
-        for b in self._scenario_list(scenarios):
+        for b in targets:
             pend = pending[b]
             if not pend or pend[-1][0] <= t_first:
                 pend.extend(acts)
@@ -461,8 +544,9 @@ class Simulator:
             raise ValueError("resynchronise needs the bus voltage phasors: build the Simulator with record='all'")
         last = self._last
         bus = sys_.gen_bus[g]
-        offset = sys_.x0[g, L.X_DELTA] - np.angle(sys_.pf.v[bus])
         for b in self._scenarios(scenarios):
+            own = self._systems[self._point[b]]
+            offset = own.x0[g, L.X_DELTA] - np.angle(own.pf.v[bus])
             self.x[b, g, L.X_DELTA] = np.angle(last.vphasor[b, -1, bus]) + offset
 
     def unwind_rotor(self, gen, scenarios=None) -> None:
@@ -486,26 +570,36 @@ class Simulator:
             ref = np.angle(self._last.vphasor[b, -1, bus])
             self.x[b, g, L.X_DELTA] = d - 2.0 * np.pi * np.round((d - ref) / (2.0 * np.pi))
 
-    def reset(self, scenarios=None) -> None:
-        """Return scenarios to the case's initial operating point, at rest.
+    def reset(self, scenarios=None, point=None) -> None:
+        """Return scenarios to the initial state of an operating point, at rest.
 
+        ``point``: None (each scenario's own point: 0, the case's, unless an earlier reset
+        chose another), or an index of :meth:`add_point` (an int for all, or one per scenario).
         States, controller parameters (undoing ``set_param``), network condition and machine
-        connection go back to their initial values; pending events are dropped; the status, the
-        stop time and ``j_speed`` are cleared (a parked scenario runs again). With ``scenarios``
-        None the whole batch is reset and the time goes back to 0 with a fresh record history;
-        otherwise the time runs on (the batch shares one clock), so events for a reset scenario
-        are scheduled relative to ``t``.
+        connection go back to the point's initial values; pending events are dropped; the
+        status, the stop time and ``j_speed`` are cleared (a parked scenario runs again). With
+        ``scenarios`` None the whole batch is reset and the time goes back to 0 with a fresh
+        record history; otherwise the time runs on (the batch shares one clock), so events for
+        a reset scenario are scheduled relative to ``t``.
         """
-        sys_ = self.system
         b = self._scenarios(scenarios)
-        c0 = self._cond0
-        k0 = self._pool_id(c0)
+        if point is None:
+            pt = self._point[b]
+        else:
+            pt = np.array(np.broadcast_to(np.asarray(point), b.shape), dtype=np.int64)
+            if not np.issubdtype(np.asarray(point).dtype, np.integer) or (pt.size and (
+                    pt.min() < 0 or pt.max() >= len(self._systems))):
+                raise ValueError(f"reset: point must be an operating point index in [0, {len(self._systems)}) "
+                                 f"(add_point), got {point!r}")
+            self._point[b] = pt
+        x0, mach0, exc0, pss0, gov0 = self._point_rows
         # the ZIP solution starts afresh too (its scratch zeroed): same episode, same bits
-        _reset_rows(b, self.x, sys_.x0, self.mach, sys_.mach, self.exc, sys_.exc, self.pss, sys_.pss, self.gov,
-                    sys_.gov, self.status, self.t_stop, self.j_speed, self._work[0], self._work[2], self._cur, k0)
-        for i in b.tolist():
-            self._cond[i] = c0
-            self._cond_k[i] = k0
+        _reset_rows(b, pt, self.x, x0, self.mach, mach0, self.exc, exc0, self.pss, pss0, self.gov, gov0,
+                    self.status, self.t_stop, self.j_speed, self._work[0], self._work[2], self._cur, self._k0)
+        c0, k0 = self._cond0, self._k0.tolist()
+        for i, p in zip(b.tolist(), pt.tolist()):
+            self._cond[i] = c0[p]
+            self._cond_k[i] = k0[p]
             self._pending[i] = []
         if scenarios is None:
             self._step = 0
@@ -523,14 +617,18 @@ class Simulator:
         self.t_stop[b] = self.t
 
     # ---------------- network pool ----------------
-    def _pool_id(self, cond) -> int:
-        k = self._pool_index.get(cond)
+    def _pool_id(self, cond, point: int) -> int:
+        """Pool id of network condition ``cond`` at operating point ``point`` (reduced once)."""
+        key = (point, cond)
+        k = self._pool_index.get(key)
         if k is None:
             k = len(self._pool)
-            entry = self.system.reduce(cond)
+            own = self._systems[point]
+            entry = own.reduce(cond) + (own.zip_si, own.zip_sp)
             self._pool.append(entry)
             self._pool_conds.append(cond)
-            self._pool_index[cond] = k
+            self._pool_point.append(point)
+            self._pool_index[key] = k
             store = self._pool_store
             if store is None or k >= store[0].shape[0]:      # grow by doubling: O(1) per new entry
                 cap = max(8, 2 * k)
@@ -549,7 +647,8 @@ class Simulator:
         key = (k, action)
         k2 = self._trans.get(key)
         if k2 is None:
-            k2 = self._trans[key] = self._pool_id(self.system.apply(self._pool_conds[k], action))
+            pt = self._pool_point[k]
+            k2 = self._trans[key] = self._pool_id(self._systems[pt].apply(self._pool_conds[k], action), pt)
         return k2
 
     def _stack(self):
@@ -635,7 +734,7 @@ class Simulator:
         step0 = self._step
         t1 = (step0 + nsteps) * self.dt
         sw_t, sw_s, nsw = self._schedule(t1)
-        zp, vcp, zop, vcop, gonp, zsp = self._stack()
+        zp, vcp, zop, vcop, gonp, zsp, zsip, zspp = self._stack()
         nrec = nsteps // self.record_every if self.record != "none" else 0
         ng, nb_ = self.system.ng, self.system.net.nb
         # the kernel writes every record row (NaN for a stopped scenario), so no fill is needed
@@ -643,8 +742,7 @@ class Simulator:
         rb = np.empty((self.batch, nrec, nb_ if self.record == "all" else 0), dtype=np.complex128)
         sys_ = self.system
         self._run(self.x, step0, self.dt, nsteps, self.record_every, self.mach, self.exc, self.pss, self.gov,
-                  self._cur, sw_t, sw_s, nsw, zp, vcp, zop, vcop, gonp, zsp,
-                  sys_.zip_si, sys_.zip_sp, sys_.zip_vmin,
+                  self._cur, sw_t, sw_s, nsw, zp, vcp, zop, vcop, gonp, zsp, zsip, zspp, sys_.zip_vmin,
                   self.omega_limit, rd, ro, rv, rp, rq, rb, self.j_speed, self.status, self.t_stop,
                   *self._work)
         self._step = step0 + nsteps
@@ -679,14 +777,14 @@ class Simulator:
         if self.record == "none":
             return
         sys_ = self.system
-        zp, vcp, zop, vcop, gonp, zsp = self._stack()
+        zp, vcp, zop, vcop, gonp, zsp, zsip, zspp = self._stack()
         rd = np.zeros((self.batch, 1, sys_.ng))
         ro, rv, rp, rq = rd.copy(), rd.copy(), rd.copy(), rd.copy()
         rb = np.zeros((self.batch, 1, sys_.net.nb if self.record == "all" else 0), dtype=np.complex128)
         for b in range(self.batch):
             c = self._cur[b]
             record_point(self.x[b], self.mach[b], self.exc[b], self.pss[b], self.gov[b], zp[c], vcp[c], gonp[c],
-                         sys_.zip_si, sys_.zip_sp, zsp[c], sys_.zip_vmin, zop[c], vcop[c],
+                         zsip[c], zspp[c], zsp[c], sys_.zip_vmin, zop[c], vcop[c],
                          rd[b], ro[b], rv[b], rp[b], rq[b], rb[b])
         self._last = Trajectory(sys_, np.array([self.t]), rd, ro, rv, rp, rq, rb if self.record == "all" else None)
         self._chunks.append(self._last)
@@ -694,12 +792,11 @@ class Simulator:
     # ---------------- diagnostics ----------------
     def derivatives(self, scenario: int = 0) -> np.ndarray:
         """State derivatives ``dx/dt`` of one scenario now, shape (ng, NSTATE)."""
-        zp, vcp, zop, vcop, gonp, zsp = self._stack()
+        zp, vcp, zop, vcop, gonp, zsp, zsip, zspp = self._stack()
         c = self._cur[scenario]
-        sys_ = self.system
         return derivatives_at(self.x[scenario], self.mach[scenario], self.exc[scenario], self.pss[scenario],
-                              self.gov[scenario], zp[c], vcp[c], gonp[c], sys_.zip_si,
-                              sys_.zip_sp, zsp[c], sys_.zip_vmin)
+                              self.gov[scenario], zp[c], vcp[c], gonp[c], zsip[c], zspp[c], zsp[c],
+                              self.system.zip_vmin)
 
     def status_text(self, scenario: int) -> str:
         s = int(self.status[scenario])

@@ -2,9 +2,18 @@
 
 ``error_model="numpy"``: a division by zero gives inf/NaN (caught by the engine's
 divergence check) instead of a Python exception, which also removes a branch from every
-division in the inner loop. ``fastmath`` allows contraction, reassociation and reciprocal
-approximations, but not the "no NaN / no inf" assumptions, so non-finite states are still
-detected. ``cache=True`` keeps the compiled code between runs.
+division in the inner loop. ``cache=True`` keeps the compiled code between runs.
+
+No ``fastmath``: IEEE 754 arithmetic as written, so a result depends on the inputs only. With
+any of its value-changing flags (contraction into FMA instructions, reassociation, reciprocal
+approximations) the rounding depends on how LLVM inlined and scheduled the code, and that
+differs between code a process compiles for itself (where a caller may call a callee compiled
+separately in the same process) and the same code loaded from numba's cache (where each entry
+point carries its own copy of its callees): a first run from an empty cache and every later run
+differed in the last bits (8.5e-14 rad of rotor angle after 1.5 s on ``aens``, and an episode's
+verdict where a threshold was grazed). ``tests/test_sim_fingerprint.py`` checks that the two
+now give the same bits. The price is about 10 % of the kernel's speed (measured on the
+development machine, 2026-12-21, noisy).
 
 Numba's cache is keyed by the file of each compiled function only, not by the files of the
 functions it inlines: an edit to a device model would leave the engine's cached kernel stale.
@@ -32,11 +41,9 @@ def _cache_dir() -> str:
 if not os.environ.get("NUMBA_CACHE_DIR"):
     nb.config.CACHE_DIR = _cache_dir()
 
-FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
-
 
 def jit(fn=None, *, inline: str = "never", parallel: bool = False):
     """``numba.njit`` with the project's settings."""
     def wrap(f):
-        return nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH, inline=inline, parallel=parallel)(f)
+        return nb.njit(cache=True, error_model="numpy", inline=inline, parallel=parallel)(f)
     return wrap(fn) if fn is not None else wrap

@@ -401,7 +401,7 @@ def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_
 
 @jit
 def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts, sw_ss, nsws,
-             zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
+             zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
              rec_deltas, rec_omegas, rec_vts, rec_pes, rec_qes, rec_vbuses, jaccs, sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
     """Integrate scenario ``b`` of the batch arrays (as :func:`run_batch` takes them) over
     ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
@@ -415,6 +415,9 @@ def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts
     (:func:`work_arrays`). The scenario is running at the start; it stops (status != 0, NaN
     records from then on) when its state diverges. The batch arrays are passed whole and
     sliced here rather than by the caller (fewer arguments per call).
+    The ``*pool`` arrays have one row per network condition in the pool (``Simulator``): the
+    reduced matrices, the ZIP scale, and the ZIP constants ``zsi``, ``zsp`` of the operating
+    point the condition belongs to (scenarios of one batch may start from different points).
     """
     x, mp, ep, pp, gp, cur = xs[b], mps[b], eps[b], pps[b], gps[b], curs[b]
     sw_t, sw_s, nsw = sw_ts[b], sw_ss[b], nsws[b]
@@ -422,7 +425,7 @@ def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts
     rec_vbus, jacc = rec_vbuses[b], jaccs[b]
     iinj, v, nw, w, out, om0 = sc_i[b], sc_v[b], sc_n[b], sc_w[b], sc_o[b], sc_m[b]
     ng = x.shape[0]
-    nz = zsi.shape[0]
+    nz = zsipool.shape[1]
     p = 0
     st = ST_OK
     nrec = rec_delta.shape[0]
@@ -430,6 +433,7 @@ def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts
     t_stop = -1.0
     # the network in force (views taken once per switching: each view costs a reference count)
     z, vc, gon, zs, zo, vco = zpool[cur], vcpool[cur], gonpool[cur], zspool[cur], zopool[cur], vcopool[cur]
+    zsi, zsp = zsipool[cur], zsppool[cur]
     dx0 = w[0]
     for k in range(nsteps + 1):
         t = (step0 + k) * h
@@ -439,6 +443,7 @@ def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts
                 p += 1
             nw[2 * nz, 0] = 0.0          # the network changed: the kept ZIP inverse is stale
             z, vc, gon, zs, zo, vco = zpool[cur], vcpool[cur], gonpool[cur], zspool[cur], zopool[cur], vcopool[cur]
+            zsi, zsp = zsipool[cur], zsppool[cur]
         due = k > 0 and k % rec_every == 0 and r < nrec
         if st != ST_OK:
             if due:
@@ -470,6 +475,7 @@ def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts
             p += 1
             nw[2 * nz, 0] = 0.0
             z, vc, gon, zs, zo, vco = zpool[cur], vcpool[cur], gonpool[cur], zspool[cur], zopool[cur], vcopool[cur]
+            zsi, zsp = zsipool[cur], zsppool[cur]
             _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, dx0, iinj, v, nw, out)
         _rk4(x, t_end - ta, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, w, iinj, v, nw, out)
         for g in range(ng):
@@ -484,7 +490,7 @@ def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts
 
 @jit(parallel=True)
 def run_batch(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-              zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
+              zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
               rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop,
               sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
     """Advance every scenario ``b`` of the batch by ``nsteps`` steps of ``h`` from ``step0*h``.
@@ -496,7 +502,7 @@ def run_batch(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, n
         if skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
             continue
         c, s, ts = _run_one(b, x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-                            zpool, vcpool, zopool, vcopool, gonpool, zspool, zsi, zsp, vmin, omega_limit,
+                            zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
                             rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc,
                             sc_i, sc_v, sc_n, sc_w, sc_o, sc_m)
         cur[b] = c

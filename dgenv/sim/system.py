@@ -290,8 +290,16 @@ class DynamicSystem:
             if len(cache) >= self._TOPOLOGY_CACHE:
                 cache.clear()
             on = np.array(line_on, dtype=bool)
-            hit = cache[line_on] = (self.net.ybus(on), self.net.components(on))
+            hit = (self.net.ybus(on), self.net.components(on))
+            for arr in hit:
+                arr.flags.writeable = False
+            cache[line_on] = hit
         return hit
+
+    def islands(self, line_on: tuple) -> np.ndarray:
+        """Connected-component label (a bus index) of every bus for the line status ``line_on``
+        (a condition's ``line_on``), memoised with the topology; do not modify the array."""
+        return self._topology(line_on)[1]
 
     def reduce(self, cond: Condition):
         """``(Zred, Vc, Zout, Vcout, gen_on, zip_scale)`` of a condition."""
@@ -309,8 +317,10 @@ class DynamicSystem:
                 zero[i] = True
             elif np.isfinite(r) and np.isfinite(x):
                 y[i, i] += 1.0 / complex(r, x)
-        live = set(labels[self.infinite_bus].tolist()) | set(labels[self.gen_bus[gen_on]].tolist())
-        zero |= ~np.isin(labels, list(live))
+        live = np.zeros(net.nb, dtype=bool)          # labels are bus indices
+        live[labels[self.infinite_bus]] = True
+        live[labels[self.gen_bus[gen_on]]] = True
+        zero |= ~live[labels]
         known = np.zeros(net.nb, dtype=bool)
         known[self.infinite_bus] = True
         known &= ~zero
