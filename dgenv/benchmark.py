@@ -449,7 +449,7 @@ def run_benchmark(env_name: str, policies=DEFAULT_POLICIES, scenarios: str = "te
         key = (pol.mode, tuple(sorted(opts.items())))
         if key not in envs:
             if pol.mode == "mas":
-                from agents_reference import mas_env
+                from dgenv.agents_reference import mas_env
 
                 envs[key] = mas_env(case, scns, **shared)
             else:

@@ -232,10 +232,13 @@ def _say(quiet: bool, text: str) -> None:
 
 
 def _repo_root() -> str:
-    """The folder that holds the ``train`` package (the trainers' working ``PYTHONPATH``)."""
-    import train
-
-    return str(Path(train.__file__).resolve().parent.parent)
+    """The checkout that holds the trainers, ``train/`` (their working ``PYTHONPATH``): the
+    trainers are scripts of the repository, not part of the installed package."""
+    root = Path(__file__).resolve().parents[1]
+    if not (root / "train" / "__init__.py").is_file():
+        raise ValueError(f"study: the training scripts are not there ({root / 'train'}); run it from a checkout "
+                         f"of the repository (pip install -e .)")
+    return str(root)
 
 
 # ---------------------------------------------------------------- one pair

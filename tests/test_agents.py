@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from agents_reference import GlobalControlAgent, LCAConfig, LocalControlAgent, MASPolicy, mas_env, run_episode
-from agents_reference.local_agent import pss_to_3par
-from agents_reference.mas import shipped_database
+from dgenv.agents_reference import GlobalControlAgent, LCAConfig, LocalControlAgent, MASPolicy, mas_env, run_episode
+from dgenv.agents_reference.local_agent import pss_to_3par
+from dgenv.agents_reference.mas import shipped_database
 from dgenv.baselines.classifier import load_shipped
 from dgenv.baselines.controller_db import ControllerDB
 from dgenv.scenarios import Scenario, fault, get_set
@@ -100,7 +100,7 @@ def test_the_global_agent_learns_an_unknown_disturbance(classifiers, tmp_path):
 def test_the_global_agent_retrains_the_classifiers_that_missed_a_disturbance(tmp_path):
     """A 4-5 fault through 0.01 pu (twice the trained resistance range): the agents whose
     network did not name 4-5 are retrained on the grid plus windows of that disturbance."""
-    from agents_reference import ClassifierTrainer
+    from dgenv.agents_reference import ClassifierTrainer
 
     table = {g: load_shipped(CASE, g, "modern") for g in GENS}
     s = Scenario(f"{CASE}/test-agents/r01", CASE, (fault(4, 5, 0.1, 0.18, "keep", r=0.01),))
@@ -124,7 +124,7 @@ def test_the_global_agent_retrains_the_classifiers_that_missed_a_disturbance(tmp
 def test_the_global_agent_owns_the_classifier_trainer():
     """``MASPolicy(trainer=...)`` hands the trainer to the global agent (building one that only
     retrains when none is given); a global agent with another trainer is refused."""
-    from agents_reference import ClassifierTrainer
+    from dgenv.agents_reference import ClassifierTrainer
 
     s = scn(4, 5, 120, "o")
     env = mas_env(CASE, scenarios=(s,))

@@ -180,7 +180,7 @@ def test_neighbour_seeds_are_the_adjacent_classes_stored_settings():
 
 
 def test_the_global_agent_keeps_the_settings_in_force_when_gpso_does_not_beat_them():
-    from agents_reference.global_agent import GlobalControlAgent
+    from dgenv.agents_reference.global_agent import GlobalControlAgent
 
     s = Scenario("ieee37_2mt/test-db/k", "ieee37_2mt", (fault(30, 31, 0.1, 0.25, "keep"),))
     reports = {"MT1": {"unknown": True, "found": None}, "MT2": {"unknown": False, "found": None}}

@@ -126,7 +126,7 @@ def _tampered_db(tmp_path, text_change=None, **entry_change):
 
 
 def test_the_shipped_databases_load_for_their_case():
-    from agents_reference.mas import SHIPPED_DB
+    from dgenv.agents_reference.mas import SHIPPED_DB
     from dgenv.baselines.controller_db import ControllerDB
 
     for case, name in SHIPPED_DB.items():
@@ -159,7 +159,7 @@ def test_database_show_refuses_nan_and_another_case(tmp_path):
 
 
 def test_a_database_relabelled_for_another_case_is_refused(tmp_path):
-    from agents_reference import shipped_database
+    from dgenv.agents_reference import shipped_database
     from dgenv.baselines.controller_db import ControllerDB
 
     path = _tampered_db(tmp_path, lambda t: t.replace('"case": "ieee37_3mt"', '"case": "aens"'))

@@ -14,7 +14,7 @@ class Policy(Protocol):
 
     ``mode``: the action mode of the environment the policy runs in: ``"discrete"`` or
     ``"continuous"`` (``make_parallel(..., action_mode=mode)``), ``"mas"`` (the reference
-    agents' own continuous-mode environment, :func:`agents_reference.mas_env`) or None (either
+    agents' own continuous-mode environment, :func:`dgenv.agents_reference.mas_env`) or None (either
     mode: the policy reads the environment's, as ``dgenv play``'s ``keep`` does).
 
     ``env_options``: further ``make_parallel`` options the policy needs (``{}`` for the

@@ -1,5 +1,5 @@
 """The benchmark's ``mas`` policy: an adapter of the dissertation's reference multi-agent system
-(:class:`agents_reference.MASPolicy`: one local control agent per DG with the case's shipped
+(:class:`dgenv.agents_reference.MASPolicy`: one local control agent per DG with the case's shipped
 classifiers and controller database) to the :class:`~dgenv.policies.base.Policy` protocol.
 The agents themselves live in ``agents_reference``; here the global agent learns nothing between
 episodes."""
@@ -9,8 +9,8 @@ from __future__ import annotations
 
 class MAS:
     """The reference multi-agent system (``agents_reference``) of ``case`` without between-episode
-    learning, in :func:`agents_reference.mas_env`'s environment (``mode`` ``"mas"``); the
-    :class:`~agents_reference.MASPolicy` is built at the first episode of an environment (its
+    learning, in :func:`dgenv.agents_reference.mas_env`'s environment (``mode`` ``"mas"``); the
+    :class:`~dgenv.agents_reference.MASPolicy` is built at the first episode of an environment (its
     ``modern`` classifiers of each DG, :func:`dgenv.baselines.classifier.load_shipped`) and reset
     with the episode's scenario at every ``start``. ``ValueError`` for a case without a shipped
     controller database."""
@@ -19,7 +19,7 @@ class MAS:
     env_options = {}
 
     def __init__(self, case: str):
-        from agents_reference.mas import SHIPPED_DB
+        from dgenv.agents_reference.mas import SHIPPED_DB
 
         if case not in SHIPPED_DB:
             raise ValueError(f"policies: 'mas' needs a shipped controller database; case {case!r} has none "
@@ -28,7 +28,7 @@ class MAS:
         self.policy = None
 
     def start(self, env, infos, index: int) -> None:
-        from agents_reference import MASPolicy, shipped_database
+        from dgenv.agents_reference import MASPolicy, shipped_database
 
         from ..baselines.classifier import load_shipped
 

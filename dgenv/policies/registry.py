@@ -20,7 +20,7 @@ Benchmark policies (``--policies``, comma separated):
                    ``time-only:FILE`` for another schedule)
 ``mas``            the reference multi-agent system (``agents_reference``: local agents with the
                    shipped classifiers and controller database, no global-agent learning between
-                   episodes) in its own continuous-mode environment (:func:`agents_reference.mas_env`)
+                   episodes) in its own continuous-mode environment (:func:`dgenv.agents_reference.mas_env`)
                    (:class:`~dgenv.policies.mas.MAS`)
 ``random``         discrete mode, a uniformly drawn legal action per agent and interval (the
                    action mask), seeded per episode from ``seed`` and the episode's index

@@ -26,7 +26,7 @@ SWARM = dict(n_particles=20, max_iter=10, stall_iter=4)   # the global agent's o
 
 def run(out_dir: str, arch: str = "modern", swarm: dict = None, limit: int = None) -> dict:
     """The study; ``limit``: only the first ``limit`` scenarios of the set (smoke tests)."""
-    from agents_reference import GlobalControlAgent, MASPolicy, mas_env, run_episode, shipped_database
+    from dgenv.agents_reference import GlobalControlAgent, MASPolicy, mas_env, run_episode, shipped_database
 
     from ..baselines.classifier import load_shipped
 
@@ -162,11 +162,11 @@ def run_mas_set(set_name: str, case: str, *, arch: str = "modern", swarm: dict =
     after the episode into a copy of the database, and the disturbance is run again with every
     entry readable (the scenario's "found" twin). One record per scenario; ``traces(s)``: keep
     the speed deviations of that scenario's runs (``"traces"``) for the figures; ``env_options``:
-    passed to :func:`agents_reference.mas_env` (e.g. ``f_limits_hz``); ``data_dir``: read the
+    passed to :func:`dgenv.agents_reference.mas_env` (e.g. ``f_limits_hz``); ``data_dir``: read the
     classifiers and the database (the shipped file names) from there instead of ``dgenv/data``."""
     import time
 
-    from agents_reference import GlobalControlAgent, MASPolicy, mas_env, run_episode, shipped_database
+    from dgenv.agents_reference import GlobalControlAgent, MASPolicy, mas_env, run_episode, shipped_database
 
     from ..baselines.classifier import load_shipped
 
@@ -183,7 +183,7 @@ def run_mas_set(set_name: str, case: str, *, arch: str = "modern", swarm: dict =
         clf = {a: load_shipped(case, a, arch) for a in agents}
         base_db = shipped_database(case)
     else:
-        from agents_reference.mas import SHIPPED_DB
+        from dgenv.agents_reference.mas import SHIPPED_DB
 
         from ..baselines.classifier import load_classifier, shipped_path
         from ..baselines.controller_db import ControllerDB

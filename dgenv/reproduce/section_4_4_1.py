@@ -180,7 +180,7 @@ def _claims(results, agents) -> list:
 
 
 def _tail_table(results, agents) -> str:
-    from agents_reference import shipped_database
+    from dgenv.agents_reference import shipped_database
 
     db = shipped_database(CASE)
     rows = []
@@ -202,7 +202,7 @@ def _why_not_lower(pairs) -> str:
     """Why a stored or learned setting did not lower J: the database's settings are designed for
     another fault (150 ms, line kept) and must pass the 5 % damping check, the global agent may
     have kept the settings in force."""
-    from agents_reference import shipped_database
+    from dgenv.agents_reference import shipped_database
 
     db = shipped_database(CASE)
     incumbent = sorted(k.split("/")[0] for k, e in db.entries.items()

@@ -32,7 +32,7 @@ def _reference_rows() -> list:
 
 
 def _policy(env, arch: str, models_dir=None):
-    from agents_reference import MASPolicy, shipped_database
+    from dgenv.agents_reference import MASPolicy, shipped_database
 
     from ..baselines.classifier import load_classifier, shipped_path
 
@@ -53,7 +53,7 @@ def _sweep() -> list:
 
 def run(out_dir: str, arch: str = "modern", models_dir=None) -> dict:
     """The reproduction; ``models_dir``: classifiers from there instead of the shipped ones."""
-    from agents_reference import mas_env, run_episode
+    from dgenv.agents_reference import mas_env, run_episode
 
     os.makedirs(out_dir, exist_ok=True)
     table = get_set("table-4.8", CASE)

@@ -32,7 +32,7 @@ def evaluate_policy(policy, env_name: str, scenarios="val", n: int = None, seed:
             raise ValueError(f"n: must be a positive integer or None, got {n!r}")
         scns = scns[:n]
     if policy.mode == "mas":
-        from agents_reference import mas_env
+        from dgenv.agents_reference import mas_env
 
         env = mas_env(info.case, scns)
     else:
