@@ -227,18 +227,22 @@ def cmd_case(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import gpso_bench, run_bench
-
     if args.train:
-        from .bench import train_bench
+        from .speed.training import train_bench
 
         result = train_bench(args.task, args.train_steps, quick=args.quick)
     elif args.env:
-        from .envs.bench_env import env_bench
+        from .speed.environments import env_bench
 
         result = env_bench(quick=args.quick)
+    elif args.gpso:
+        from .speed.gpso import gpso_bench
+
+        result = gpso_bench(progress=not args.json)
     else:
-        result = gpso_bench(progress=not args.json) if args.gpso else run_bench(quick=args.quick)
+        from .speed.simulator import run_bench
+
+        result = run_bench(quick=args.quick)
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
 
@@ -311,7 +315,7 @@ EXTERNAL_COMMANDS = {
     "database": ("baselines.controller_db", "build (GPSO per fault class, resumable) or show a controller database"),
     "play": ("envs.play", "record one environment episode as a GIF"),
     "classifier": ("baselines.classifier", "disturbance classifier of the local agents (Table 4.7 and modern)"),
-    "benchmark": ("benchmark", "run policies on the same frozen scenarios; CSV, markdown table, plot"),
+    "benchmark": ("policy_benchmark", "run policies on the same frozen scenarios; CSV, markdown table, plot"),
     "headroom": ("headroom", "hindsight oracle per scenario: the best the action set can reach"),
     "tune-time-only": ("time_only", "tune the time-only reference schedule on the train set"),
     "study": ("study", "train and evaluate algorithms over seeds; rliable statistics, report and plots"),

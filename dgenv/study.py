@@ -4,7 +4,7 @@
 ``dgenv study ENV --algos A,B --seeds 5 --steps N --out DIR`` trains every (algorithm, seed) pair
 with its trainer (:data:`ALGOS`; a subprocess ``python -m train.<module> --env ENV --seed S
 --steps N --out DIR/runs/<algo>/seed<S> ...``, its output in that folder's ``train.log``),
-evaluates its val-best checkpoint with :func:`dgenv.benchmark.run_benchmark` on each frozen set
+evaluates its val-best checkpoint with :func:`dgenv.policy_benchmark.run_benchmark` on each frozen set
 of ``--sets`` (the shipped headroom oracle is the score's 100, fixed PSS its 0), runs the
 references ``fixed-pss`` and ``mas`` once per set, and writes the statistics of
 :mod:`dgenv.study_stats` (IQM of the normalised score, secure share, probability of improvement
@@ -326,7 +326,7 @@ def evaluate_pair(env_name: str, algo: str, seed: int, ckpt: Path, folder: Path,
     anchor's episodes from the study's reference run when there is one: ``fixed-pss`` is
     deterministic, so it runs once per set), written to ``folder/study_eval_<set>.csv``; returns
     the rows (:data:`PAIR_FIELDS`)."""
-    from .benchmark import run_benchmark
+    from .policy_benchmark import run_benchmark
 
     name = f"{ALGOS[algo].prefix}{ckpt}"
     anchor = reference_rows(folder.parents[2], set_name, n)
@@ -387,7 +387,7 @@ def run_pair(env_name: str, algo: str, seed: int, steps: int, out: Path, sets: l
 def run_references(env_name: str, out: Path, set_name: str, n) -> None:
     """``fixed-pss`` and ``mas`` on ``set_name`` into ``out/references/<set>`` (once: a
     ``done.json`` written last marks it)."""
-    from .benchmark import run_benchmark
+    from .policy_benchmark import run_benchmark
 
     folder = Path(out) / "references" / set_name
     if (folder / "done.json").is_file() and (folder / "anchor_episodes.json").is_file():

@@ -91,8 +91,8 @@ def test_no_disconnect_flag_and_the_benchmark_honours_it(tmp_path):
     so the benchmark keeps every DG online; the same model without its sidecar trips."""
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("supersuit")
-    from dgenv.benchmark import run_benchmark
     from dgenv.policies.learned.sb3 import load as load_learned
+    from dgenv.policy_benchmark import run_benchmark
     from train import ppo_shared
 
     out = tmp_path / "settings"

@@ -1,4 +1,4 @@
-"""dgenv.bench.train_bench: the native batched PPO and the SB3 shared PPO timed on one task."""
+"""dgenv.speed.training.train_bench: the native batched PPO and the SB3 shared PPO timed on one task."""
 
 import subprocess
 import sys
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from dgenv.bench import train_bench
+from dgenv.speed.training import train_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,7 +25,7 @@ def test_train_bench_record():
 def test_train_bench_bad_input():
     with pytest.raises(ValueError, match="steps"):
         train_bench("ieee37_2mt_v0", steps=0)
-    p = subprocess.run([sys.executable, "-m", "dgenv.bench", "--train", "--task", "nope"], cwd=ROOT,
+    p = subprocess.run([sys.executable, "-m", "dgenv.speed", "--train", "--task", "nope"], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
 
@@ -38,8 +38,8 @@ def test_cli_bench_train_is_wired():
 
 
 def test_bench_shows_its_stages(capfd):
-    from dgenv.bench import Stages
-    from dgenv.envs.bench_env import env_bench
+    from dgenv.speed.common import Stages
+    from dgenv.speed.environments import env_bench
 
     stages = Stages(["a", "b"], "stages of a bench")
     stages.next("a")

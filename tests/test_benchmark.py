@@ -1,11 +1,11 @@
-"""dgenv.benchmark: the policies on the same frozen scenarios, the metrics and the files."""
+"""dgenv.policy_benchmark: the policies on the same frozen scenarios, the metrics and the files."""
 
 import csv
 
 import pytest
 
-from dgenv.benchmark import run_benchmark, wilson_ci
 from dgenv.policies import parse_policies
+from dgenv.policy_benchmark import run_benchmark, wilson_ci
 
 ENV = "ieee37_3mt_v0"
 N = 4                       # test/0000-0003: three faults that pull terminals below 0.5 pu, one that does not
@@ -125,7 +125,7 @@ def test_failure_shared_changes_only_the_reward():
 
 
 def test_known_anchor_rows_give_the_same_scores():
-    from dgenv.benchmark import run_benchmark
+    from dgenv.policy_benchmark import run_benchmark
 
     first = run_benchmark("ieee37_3mt_v1", "all-trip", scenarios="test", n=3, progress=False)
     anchor = [r for r in first["episodes"] if r["policy"] == "fixed-pss"]
@@ -149,7 +149,7 @@ def test_known_anchor_rows_give_the_same_scores():
 def test_summary_names_the_shipped_headroom_file_relative_to_the_package(tmp_path):
     import json
 
-    from dgenv.benchmark import run_benchmark
+    from dgenv.policy_benchmark import run_benchmark
 
     run_benchmark("ieee37_3mt_v1", "fixed-pss", scenarios="test", out_dir=tmp_path / "b", n=2, progress=False)
     shown = json.loads((tmp_path / "b" / "summary.json").read_text())["headroom"]

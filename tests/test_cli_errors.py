@@ -161,10 +161,10 @@ def test_ctrl_c_prints_one_line_and_exits_130(tmp_path, monkeypatch, capsys):
 
 
 def test_ctrl_c_in_benchmark_says_it_starts_afresh(tmp_path, monkeypatch, capsys):
-    from dgenv import benchmark, cli
+    from dgenv import cli, policy_benchmark
 
     calls = {"n": 0}
-    evaluate = benchmark.evaluate
+    evaluate = policy_benchmark.evaluate
 
     def interrupted(*args, **kwargs):
         calls["n"] += 1
@@ -172,7 +172,7 @@ def test_ctrl_c_in_benchmark_says_it_starts_afresh(tmp_path, monkeypatch, capsys
             raise KeyboardInterrupt
         return evaluate(*args, **kwargs)
 
-    monkeypatch.setattr(benchmark, "evaluate", interrupted)
+    monkeypatch.setattr(policy_benchmark, "evaluate", interrupted)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "keep.txt").write_text("x")

@@ -254,7 +254,7 @@ def test_render_rgb_array_and_play_gif(tmp_path):
 
 
 def test_env_bench_reports_rates():
-    from dgenv.envs.bench_env import env_bench
+    from dgenv.speed.environments import env_bench
 
     r = env_bench(quick=True, cases=("ieee37_mt_sofc",), num_envs=8)
     json.dumps(r)

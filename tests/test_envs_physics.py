@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from dgenv.envs import _fast, aens_v0, ieee37_2mt_v0, ieee37_3mt_v0, ieee37_mt_sofc_v0
+from dgenv.envs import aens_v0, core_kernels, ieee37_2mt_v0, ieee37_3mt_v0, ieee37_mt_sofc_v0
 from dgenv.envs.reward import envelope
 from dgenv.envs.vector import DGVectorEnv
 from dgenv.scenarios import Scenario, fault
@@ -224,7 +224,7 @@ def test_ride_through_envelope_category_ii():
     def first_outside(v, seconds):
         under, over = np.zeros(under_v.size), np.zeros(over_v.size)
         for k in range(int(round(seconds / period))):
-            if _fast.ride_through_sample(v, True, under, over, under_v, under_t, over_v, over_t, period):
+            if core_kernels.ride_through_sample(v, True, under, over, under_v, under_t, over_v, over_t, period):
                 return (k + 1) * period
         return None
 
@@ -235,7 +235,7 @@ def test_ride_through_envelope_category_ii():
     assert first_outside(1.16, 2.0) == pytest.approx(0.52)    # > 1.15 pu: 0.5 s
     assert first_outside(1.3, 1.0) == pytest.approx(0.18)     # > 1.20 pu: 0.16 s
     under, over = np.zeros(under_v.size), np.zeros(over_v.size)
-    assert not any(_fast.ride_through_sample(0.0, False, under, over, under_v, under_t, over_v, over_t, period)
+    assert not any(core_kernels.ride_through_sample(0.0, False, under, over, under_v, under_t, over_v, over_t, period)
                    for _ in range(100))                       # a disconnected DG is not assessed
 
 

@@ -211,7 +211,7 @@ def test_vector_reward_is_the_joint_cost_reward():
 
 
 def test_compiled_trip_rule_equals_the_cost_module():
-    from dgenv.envs import _fast_v1
+    from dgenv.envs import core_v1_kernels as kernels_v1
     from dgenv.envs.cost import F_RIDE_THROUGH_HZ, RIDE_THROUGH_V, V_CEASE, trip_permitted
 
     rng = np.random.default_rng(0)
@@ -223,9 +223,9 @@ def test_compiled_trip_rule_equals_the_cost_module():
     disc = np.ones((n, A), dtype=bool)
     own, e_gen, rt = np.zeros((n, A)), np.zeros(n), np.zeros(n)
     p0 = np.full((n, A), 0.36)
-    _fast_v1.switching_charges(np.arange(n), disc, ~disc, np.zeros(n), v, f, fn, held, p0, 5.0, 1 / 3.6, 1.0, 5.0,
-                               V_CEASE, np.array(F_RIDE_THROUGH_HZ), np.array([r[2] for r in RIDE_THROUGH_V]),
-                               own, e_gen, rt)
+    kernels_v1.switching_charges(np.arange(n), disc, ~disc, np.zeros(n), v, f, fn, held, p0, 5.0, 1 / 3.6, 1.0, 5.0,
+                                 V_CEASE, np.array(F_RIDE_THROUGH_HZ), np.array([r[2] for r in RIDE_THROUGH_V]),
+                                 own, e_gen, rt)
     charged = own > 0.36 * 5.0 / 3.6 + 1e-12                      # the generation, plus a trip charge
     want = np.array([[trip_permitted(v[i, a], held[i, a], f[i, a], fn[a]) for a in range(A)] for i in range(n)])
     assert charged.tolist() == (~want).tolist() and 0 < want.mean() < 1
@@ -233,7 +233,7 @@ def test_compiled_trip_rule_equals_the_cost_module():
 
 
 def test_compiled_interval_charges_equal_the_cost_module():
-    from dgenv.envs import _fast_v1
+    from dgenv.envs import core_v1_kernels as kernels_v1
     from dgenv.envs.cost import KWH_PER_MWS, RIDE_THROUGH_V, case_weights, j_cost_kwh, update_held
 
     rng = np.random.default_rng(1)
@@ -255,10 +255,10 @@ def test_compiled_interval_charges_equal_the_cost_module():
 
     own, team, ens, js, cs, jc = z(n, A), z(n), z(n), z(n), z(n), z(n, A)
     idx = np.arange(n)
-    _fast_v1.charge_interval(idx, np.full(n, 0.5), j, p0, w.w_j, w.w_gen * w.rt_trip_s * KWH_PER_MWS, w.w_ens,
-                             KWH_PER_MWS, 0.02, win, new, 0.02, np.array([r[0] for r in RIDE_THROUGH_V]),
-                             np.array([r[1] == "below" for r in RIDE_THROUGH_V]), conn, held, jc, own, team, ens,
-                             js, cs)
+    kernels_v1.charge_interval(idx, np.full(n, 0.5), j, p0, w.w_j, w.w_gen * w.rt_trip_s * KWH_PER_MWS, w.w_ens,
+                               KWH_PER_MWS, 0.02, win, new, 0.02, np.array([r[0] for r in RIDE_THROUGH_V]),
+                               np.array([r[1] == "below" for r in RIDE_THROUGH_V]), conn, held, jc, own, team, ens,
+                               js, cs)
     assert held == pytest.approx(expect) and jc == pytest.approx(j_cost_kwh(j, p0, w))
     assert (jc < w.w_j * j).any() and own == pytest.approx(jc)         # some capped; increments from zero
     assert team == pytest.approx(w.w_ens * 0.5 * 0.02 / 3.6 * np.ones(n))

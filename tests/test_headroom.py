@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from dgenv.benchmark import run_benchmark, run_policy_episode
 from dgenv.envs import make_parallel
 from dgenv.headroom import SEGMENTS, Space, decode, encode, run_headroom, seed_schedules
 from dgenv.policies.rules import Constant
+from dgenv.policy_benchmark import run_benchmark, run_policy_episode
 from dgenv.scenarios import get_set
 
 ENV = "ieee37_3mt_v0"
@@ -171,9 +171,9 @@ TASKS = ("ieee37_2mt_v0", "ieee37_3mt_v0", "ieee37_mt_sofc_v0", "aens_v0",
 def test_shipped_files_fit_their_task(task):
     """Every task ships a time-only schedule for its agents and version; every shipped headroom
     file covers all the scenarios of its set, with the oracle never above fixed PSS."""
-    from dgenv.benchmark import load_headroom
     from dgenv.envs import info_for
     from dgenv.headroom import shipped_path as headroom_path
+    from dgenv.policy_benchmark import load_headroom
     from dgenv.time_only import load_schedule, shipped_path
 
     info = info_for(task)

@@ -66,7 +66,7 @@ def test_load_learned_checks_env_and_version(tmp_path):
 
 
 def test_benchmark_refuses_recorded_options_that_differ(tmp_path):
-    from dgenv.benchmark import run_benchmark
+    from dgenv.policy_benchmark import run_benchmark
 
     model = _copy_policy("ppo_ieee37_3mt_v0", tmp_path / "w7", env_options={"obs_window": 7})
     with pytest.raises(ValueError, match=r"env_options\['obs_window'\] is 7 \(recorded\).*has 5"):

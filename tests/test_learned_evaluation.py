@@ -2,9 +2,9 @@
 
 import pytest
 
-from dgenv.benchmark import run_benchmark
 from dgenv.policies import make_policy
 from dgenv.policies.learned.evaluation import EVAL_FIELDS, evaluate_policy
+from dgenv.policy_benchmark import run_benchmark
 
 
 @pytest.mark.parametrize("env_name", ["ieee37_3mt_v1", "aens_v0"])

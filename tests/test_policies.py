@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dgenv import benchmark
+from dgenv import policy_benchmark
 from dgenv.policies import BUILTIN_POLICIES, Policy, make_play_policy, make_policy, parse_policies, registry
 
 UNKNOWN = ("policies: unknown policy 'nope'; known: no-pss, fixed-pss, ieee1547-trip, all-trip, time-only, mas, "
@@ -64,11 +64,11 @@ def test_the_registry_refuses_an_unknown_name():
 
 
 def test_the_benchmark_keeps_no_policy_code():
-    own = {n for n, o in vars(benchmark).items() if getattr(o, "__module__", None) == "dgenv.benchmark"}
-    assert not [n for n in own if isinstance(getattr(benchmark, n), type)]
+    own = {n for n, o in vars(policy_benchmark).items() if getattr(o, "__module__", None) == "dgenv.policy_benchmark"}
+    assert not [n for n in own if isinstance(getattr(policy_benchmark, n), type)]
     assert not own & {"make_policy", "parse_policies", "check_task", "load_learned", "learned_prefix",
                       "load_learned_any"}
-    assert not hasattr(benchmark, "LEARNED_LOADERS")
+    assert not hasattr(policy_benchmark, "LEARNED_LOADERS")
 
 
 def test_learned_loaders_point_into_the_package():
@@ -90,7 +90,7 @@ def test_the_benchmark_gets_its_policies_from_the_registry(monkeypatch):
         return make(name, env_name, seed)
 
     monkeypatch.setattr(registry, "make_policy", spy)
-    res = benchmark.run_benchmark("ieee37_3mt_v0", "all-trip", n=1, seed=4, progress=False, headroom=None)
+    res = policy_benchmark.run_benchmark("ieee37_3mt_v0", "all-trip", n=1, seed=4, progress=False, headroom=None)
     assert calls == [("all-trip", "ieee37_3mt_v0", 4), ("fixed-pss", "ieee37_3mt_v0", 4)]
     assert [r["policy"] for r in res["summary"]] == ["all-trip"]
 

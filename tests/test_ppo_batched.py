@@ -185,7 +185,7 @@ def test_reload_gives_the_same_actions(tmp_path):
 
 
 def test_benchmark_runs_and_refuses_another_task(v0_mappo, tmp_path):
-    from dgenv.benchmark import run_benchmark
+    from dgenv.policy_benchmark import run_benchmark
 
     _, out, _ = v0_mappo
     model = out / "model.pt"

@@ -98,7 +98,7 @@ def test_masked_actions_are_never_chosen_v1_and_reload_is_identical(v1):
 
 
 def test_benchmark_runs_it_and_refuses_another_task(v1):
-    from dgenv.benchmark import run_benchmark
+    from dgenv.policy_benchmark import run_benchmark
 
     _, out, _ = v1
     name = f"maskable:{out / 'best_model.zip'}"

@@ -142,7 +142,7 @@ def test_the_policy_is_masked_and_deterministic(trained):
 
 
 def test_the_benchmark_runs_it_and_refuses_another_task(trained):
-    from dgenv.benchmark import run_benchmark
+    from dgenv.policy_benchmark import run_benchmark
 
     out, _ = trained
     name = f"rllib:{out / 'best'}"

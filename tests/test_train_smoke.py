@@ -53,7 +53,7 @@ def test_bad_config_key(tmp_path):
 def test_model_loads_and_runs_in_the_benchmark(trained):
     from stable_baselines3 import PPO
 
-    from dgenv.benchmark import run_benchmark
+    from dgenv.policy_benchmark import run_benchmark
 
     _, out, _ = trained
     model = PPO.load(str(out / "model.zip"), device="cpu")

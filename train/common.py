@@ -196,10 +196,10 @@ def make_evaluator(case: str, scenarios, env_options: dict, seed: int, wrap):
     ``seed + i``): mean summed J_LCA (pu^2 s), stable share, DGs online, mean episode reward
     summed over the agents (``reward_mean``, and the same as ``return_mean``), mean episode cost
     (``cost_mean``, kWh-equivalent, ``docs/benchmark.md``) and secure share (stable at the
-    horizon with every DG online), as :func:`dgenv.benchmark.summarise` defines them. The
+    horizon with every DG online), as :func:`dgenv.policy_benchmark.summarise` defines them. The
     function's ``n_agents`` attribute is the environment's number of agents."""
-    from dgenv.benchmark import run_policy_episode
     from dgenv.envs import make_parallel
+    from dgenv.policy_benchmark import run_policy_episode
 
     scenarios = list(scenarios)
     env = make_parallel(case, **{**env_options, "scenarios": scenarios})

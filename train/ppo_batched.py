@@ -454,7 +454,7 @@ def main(argv=None) -> dict:
     trainer = Trainer(info.name, opts, env_options)
     res = trainer.run(out, quiet=args.quiet)
     opts = trainer.opts
-    from dgenv.bench import _machine
+    from dgenv.speed.common import machine
 
     meta = {"format": "dgenv-native-ppo-run", "schema": SCHEMA, "algo": opts["algo"], "kind": "native",
             "script": "train/ppo_batched.py", "command": command, "options": opts, "env": info.name,
@@ -472,7 +472,7 @@ def main(argv=None) -> dict:
                      "best": res["best"]},
             "files": {"model": "model.pt", "best_model": "best_model.pt", "progress": "progress.csv",
                       "eval": "eval.csv"},
-            "machine": _machine(), "cpu_count": os.cpu_count(), "versions": versions()}
+            "machine": machine(), "cpu_count": os.cpu_count(), "versions": versions()}
     write_text_atomic(out / "policy.json", json.dumps(meta, indent=2, default=str) + "\n")
     return meta
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..sim import layout as L
 from ..sim.engine import ST_OK, ST_PARKED, STEP_CANDIDATES, Simulator, choose_step, initial_outputs
-from . import _fast
+from . import core_kernels as kernels
 from .defaults import CASE_BUS_TIE
 from .observation import ObservationSpec
 from .options import DEFAULTS
@@ -392,7 +392,7 @@ class EpisodeCore:
                               w.w_speed, w.w_disconnect, w.w_offline, w.w_voltage, w.w_instability,
                               float(cfg.allow_reconnect), cfg.control_interval, float(self.has_inf),
                               *speed, float(cfg.agent_death),
-                              float(cfg.failure_shared)])           # the constants of _fast.post_step
+                              float(cfg.failure_shared)])           # the constants of core_kernels.post_step
         self.sims = OrderedDict()          # operating point key -> _SimEntry
         self.pools = {}                    # integration step -> _Pool (its Simulator)
         self._alloc()
@@ -504,9 +504,9 @@ class EpisodeCore:
         idx = np.array(slots, dtype=np.int64)
         k0 = cfg.initial_setting
         self.tie_open[idx] = False
-        _fast.reset_rows(idx, k0, self.steps, self.done, self.alive, self.connected, self.les, self.setting,
-                         self.off_since, self.j_prev, self.j_lca, self.collapse_t, self.freq_t, self.under,
-                         self.over, self.angle, self.sep_deg)
+        kernels.reset_rows(idx, k0, self.steps, self.done, self.alive, self.connected, self.les, self.setting,
+                           self.off_since, self.j_prev, self.j_lca, self.collapse_t, self.freq_t, self.under,
+                           self.over, self.angle, self.sep_deg)
         for b in slots:
             self.verdict[b] = VERDICT_RUNNING
             self.status_text[b] = "ok"
@@ -534,8 +534,8 @@ class EpisodeCore:
     def _write_settings(self, sim, bs, k):
         """Write setting ``k[i, a]`` (>= 0) of agent ``a`` into scenario ``bs[i]`` of ``sim``."""
         if self._pss_table is not None:
-            _fast.write_pss_settings(sim.pss, np.asarray(bs, dtype=np.int64), self.machine_slots, self._pss_table,
-                                     np.asarray(k, dtype=np.int64))
+            kernels.write_pss_settings(sim.pss, np.asarray(bs, dtype=np.int64), self.machine_slots, self._pss_table,
+                                       np.asarray(k, dtype=np.int64))
             return
         for a in range(self.A):
             sel = k[:, a] >= 0
@@ -605,7 +605,7 @@ class EpisodeCore:
                 and abs(abs(emf) - abs(vb)) <= SYNC_DV_PU and math.degrees(dphi) <= SYNC_DPHI_DEG)
 
     def _update_masks(self, idx):
-        _fast.base_masks(idx, self.alive, self.connected, self.K, self.cfg.allow_reconnect, self.mask)
+        kernels.base_masks(idx, self.alive, self.connected, self.K, self.cfg.allow_reconnect, self.mask)
         if not self.cfg.allow_disconnect:
             self.mask[idx, :, self.K + 1] = 0
         if self.iso_action >= 0:
@@ -639,7 +639,7 @@ class EpisodeCore:
             if iso.any():
                 act = act.copy()
                 act[idx] = np.where(iso, self.K + 1, rows)
-        _fast.decode_discrete(idx, act, self.mask, self.alive, self.K, self.setting, invalid, disc, reco, k)
+        kernels.decode_discrete(idx, act, self.mask, self.alive, self.K, self.setting, invalid, disc, reco, k)
         return invalid, disc, reco, k
 
     def apply_continuous(self, idx, x):
@@ -711,8 +711,8 @@ class EpisodeCore:
                         sim.set_online(self.agents[a], True, scenarios=on)
         live = self.alive.copy()
         if switching:
-            _fast.apply_switching(idx, disc, reco, self.connected, self.off_since, self.les, self.steps,
-                                  cfg.control_interval)
+            kernels.apply_switching(idx, disc, reco, self.connected, self.off_since, self.les, self.steps,
+                                    cfg.control_interval)
         reward = np.zeros((n, A))
         term = np.zeros((n, A), dtype=bool)
         trunc = np.zeros((n, A), dtype=bool)
@@ -726,11 +726,11 @@ class EpisodeCore:
                 sim = pool.sim
                 pool.ensure(bs)
                 stopped = (sim.status != ST_OK) & (sim.status != ST_PARKED)
-                _fast.post_step(bs, tr.vt, tr.omega, tr.pe, tr.qe, tr.delta, sim.j_speed, stopped, sim._cur,
-                                pool.lab, pool.lab_inf, ms, self.connected, disc, live, self.j_prev, self.j_lca,
-                                self.win, self.under, self.over, self.collapse_t, self.freq_t, self.angle,
-                                self.sep_deg, self.steps, self.alive, *_ENVELOPE, self._par, reward, term, trunc,
-                                outside, verdict, done)
+                kernels.post_step(bs, tr.vt, tr.omega, tr.pe, tr.qe, tr.delta, sim.j_speed, stopped, sim._cur,
+                                  pool.lab, pool.lab_inf, ms, self.connected, disc, live, self.j_prev, self.j_lca,
+                                  self.win, self.under, self.over, self.collapse_t, self.freq_t, self.angle,
+                                  self.sep_deg, self.steps, self.alive, *_ENVELOPE, self._par, reward, term, trunc,
+                                  outside, verdict, done)
                 for e, ebs in members:
                     self._after_advance(e, ebs, tr)
                 if self.record_all:
@@ -743,7 +743,7 @@ class EpisodeCore:
         self.done[sel] = done[sel]
         for b in np.flatnonzero(verdict):
             self.verdict[b] = _VERDICTS[verdict[b]]
-            if verdict[b] == _fast.V_DIVERGED:
+            if verdict[b] == kernels.V_DIVERGED:
                 self.status_text[b] = self.entry[b].sim.status_text(int(b))
         ended = idx[done[idx]]
         for pool, bs, _ in self._pool_groups(self._groups(ended)) if ended.size else ():
@@ -800,16 +800,16 @@ class EpisodeCore:
         cfg = self.cfg
         emergency = cfg.emergency_obs if emergency is None else emergency
         out = self._obs_e if emergency else self._obs_l
-        _fast.build_obs(self.win, self.sn, self.connected, self.discrete, self.setting, self.params, self.sizes_p,
-                        self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, emergency, out)
+        kernels.build_obs(self.win, self.sn, self.connected, self.discrete, self.setting, self.params, self.sizes_p,
+                          self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, emergency, out)
         return out.astype(np.float32)
 
     def state_obs(self) -> np.ndarray:
         """Global state of all slots, ``(N, state_size)`` float32 (``observation`` module)."""
         cfg = self.cfg
-        _fast.build_state(self.win, self.sn, self.connected, self.discrete, self.setting, self.params, self.sizes_p,
-                          self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, self.angle,
-                          self.sep_deg, self._state)
+        kernels.build_state(self.win, self.sn, self.connected, self.discrete, self.setting, self.params, self.sizes_p,
+                            self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, self.angle,
+                            self.sep_deg, self._state)
         return self._state.astype(np.float32)
 
     def infos(self, b: int, invalid=None, outside=None) -> list:
@@ -838,9 +838,9 @@ class EpisodeCore:
 
 _SOFC_COLS = [L.COLUMNS["SOFC"][f] for f in SOFC_GAINS]
 _ENVELOPE = envelope()
-_VERDICTS = {_fast.V_RUNNING: VERDICT_RUNNING, _fast.V_STABLE: VERDICT_STABLE, _fast.V_LOS: VERDICT_LOS,
-             _fast.V_COLLAPSE: VERDICT_COLLAPSE, _fast.V_DIVERGED: VERDICT_DIVERGED, _fast.V_ALL_OFF: VERDICT_ALL_OFF,
-             _fast.V_FREQ: VERDICT_FREQ}
+_VERDICTS = {kernels.V_RUNNING: VERDICT_RUNNING, kernels.V_STABLE: VERDICT_STABLE, kernels.V_LOS: VERDICT_LOS,
+             kernels.V_COLLAPSE: VERDICT_COLLAPSE, kernels.V_DIVERGED: VERDICT_DIVERGED,
+             kernels.V_ALL_OFF: VERDICT_ALL_OFF, kernels.V_FREQ: VERDICT_FREQ}
 _PSS3_COLS = [L.P_T1, L.P_T2, L.P_T3, L.P_T4, L.P_KS, L.P_ON]
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..sim import layout as L
 from ..sim.engine import ST_OK
-from . import _fast, _fast_v1
+from . import core_kernels as kernels, core_v1_kernels as kernels_v1
 from .core import (
     SYNC_DF_HZ,
     SYNC_DPHI_DEG,
@@ -53,7 +53,7 @@ from .observation import ObservationSpec
 from .pss_table import v1_settings
 
 FAILURES = (VERDICT_LOS, VERDICT_COLLAPSE, VERDICT_DIVERGED, VERDICT_FREQ)
-_FAMILY = {"gov": _fast_v1.FAM_GOV, "exc": _fast_v1.FAM_EXC, "mach": _fast_v1.FAM_MACH}
+_FAMILY = {"gov": kernels_v1.FAM_GOV, "exc": kernels_v1.FAM_EXC, "mach": kernels_v1.FAM_MACH}
 _EMF_COLS = np.array([L.M_GD1, L.M_GQ1, L.X_DELTA, L.X_E1Q, L.X_E1D, L.X_E2D, L.X_E2Q], dtype=np.int64)
 _SYNC_LIMITS = np.array([SYNC_DF_HZ, SYNC_DV_PU, SYNC_DPHI_DEG])
 COMPONENTS = ("pss", "fuel", "vref", "breaker")        # the discrete action's components, in order
@@ -162,9 +162,9 @@ class EpisodeCoreV1(EpisodeCore):
         disc = np.zeros((n, A), dtype=bool)
         reco = np.zeros((n, A), dtype=bool)
         k = np.full((n, A), -1, dtype=np.int64)
-        _fast_v1.decode(idx, act.astype(np.int64, copy=False), self.mask_v1, self._offs, self.alive, self._brk_code,
-                        self._levels, self._offsets, self.ref0, self.floor, self.setting, invalid, disc, reco, k,
-                        self.isolating, self.iso_action, self.fuel_target, self.vref_offset)
+        kernels_v1.decode(idx, act.astype(np.int64, copy=False), self.mask_v1, self._offs, self.alive, self._brk_code,
+                          self._levels, self._offsets, self.ref0, self.floor, self.setting, invalid, disc, reco, k,
+                          self.isolating, self.iso_action, self.fuel_target, self.vref_offset)
         self._before_switching(idx, disc, reco)
         return invalid, disc, reco, k
 
@@ -198,10 +198,10 @@ class EpisodeCoreV1(EpisodeCore):
 
     # ---------------- step hooks ----------------
     def _write_levers(self, sim, bs) -> None:
-        _fast_v1.write_levers(np.asarray(bs, dtype=np.int64), self._slots, self._fam_f, self._col_f, self._fam_v,
-                              self._col_v, self._cap_col, sim.gov, sim.exc, sim.mach, self.fuel_ref, self.fuel_target,
-                              self.ref0, self.floor, self.rate, self.cfg.control_interval, self.vref0,
-                              self.vref_offset, self.cap_rows, FD_MARGIN)
+        kernels_v1.write_levers(np.asarray(bs, dtype=np.int64), self._slots, self._fam_f, self._col_f, self._fam_v,
+                                self._col_v, self._cap_col, sim.gov, sim.exc, sim.mach, self.fuel_ref, self.fuel_target,
+                                self.ref0, self.floor, self.rate, self.cfg.control_interval, self.vref0,
+                                self.vref_offset, self.cap_rows, FD_MARGIN)
 
     def _after_advance(self, e, bs, tr) -> None:
         self._dead[bs] = self.ledger.dead_mw(e, bs)
@@ -219,22 +219,22 @@ class EpisodeCoreV1(EpisodeCore):
                 failed = np.array([self.verdict[b] in FAILURES for b in bs.tolist()])
                 led.charge_end([self.entry[b] for b in bs.tolist()], bs, left[early], failed, self.connected[bs])
         joint = np.zeros(self.n)
-        _fast_v1.close_rewards(idx, led.step_own, led.step_team, led.own, led.team, self.reward_scale, res.rewards,
-                               joint)
+        kernels_v1.close_rewards(idx, led.step_own, led.step_team, led.own, led.team, self.reward_scale, res.rewards,
+                                 joint)
         res.joint = joint
         return res
 
     # ---------------- masks ----------------
     def _update_masks(self, idx):
         cfg, K = self.cfg, self.K
-        _fast.base_masks(idx, self.alive, self.connected, K, cfg.allow_reconnect, self.mask)
+        kernels.base_masks(idx, self.alive, self.connected, K, cfg.allow_reconnect, self.mask)
         if not cfg.allow_disconnect:
             self.mask[idx, :, K + 1] = 0
         if self.iso_action >= 0:
             self.mask[idx, :, self.iso_action] = self.mask[idx, :, K + 1] * ~self.tie_open[idx][:, None]
         if cfg.allow_reconnect:
             self._sync_masks(idx)
-        _fast_v1.gather_masks(idx, self.mask, self._gather, self.mask_v1)
+        kernels_v1.gather_masks(idx, self.mask, self._gather, self.mask_v1)
 
     def _sync_masks(self, idx):
         """The reconnect column of the disconnected live agents of slots ``idx``: the conditions
@@ -245,11 +245,11 @@ class EpisodeCoreV1(EpisodeCore):
                 continue
             pool.ensure(bs)
             sim = pool.sim
-            _fast_v1.sync_column(np.asarray(bs, dtype=np.int64), self.alive, self.connected, self.steps,
-                                 self.off_since, cfg.control_interval, cfg.reconnect_delay, sim.status, ST_OK,
-                                 self.is_sofc, self._slots, sim._cur, pool.lab, pool.bus_lab, pool.lab_inf,
-                                 self.omega_all, sim.x, sim.mach, self.vbus, pool.system.gen_bus.astype(np.int64),
-                                 self.win, self.fn, _EMF_COLS, _SYNC_LIMITS, self.mask, self.K + 2)
+            kernels_v1.sync_column(np.asarray(bs, dtype=np.int64), self.alive, self.connected, self.steps,
+                                   self.off_since, cfg.control_interval, cfg.reconnect_delay, sim.status, ST_OK,
+                                   self.is_sofc, self._slots, sim._cur, pool.lab, pool.bus_lab, pool.lab_inf,
+                                   self.omega_all, sim.x, sim.mach, self.vbus, pool.system.gen_bus.astype(np.int64),
+                                   self.win, self.fn, _EMF_COLS, _SYNC_LIMITS, self.mask, self.K + 2)
 
     def flat_masks(self) -> np.ndarray:
         """The v1 masks of every slot, ``(N, A, sum(nvec))`` int8: per agent the four
@@ -258,24 +258,24 @@ class EpisodeCoreV1(EpisodeCore):
 
     # ---------------- observations ----------------
     def _fill_obs_par(self):
-        _fast_v1.lever_channels(self.discrete, self.setting, self.params, self.sizes_p, self.fuel_ref, self.ref0,
-                                self.floor, self.vref_offset, VREF_MAX, self.obs_par)
+        kernels_v1.lever_channels(self.discrete, self.setting, self.params, self.sizes_p, self.fuel_ref, self.ref0,
+                                  self.floor, self.vref_offset, VREF_MAX, self.obs_par)
 
     def local_obs(self, emergency: bool = None) -> np.ndarray:
         cfg = self.cfg
         emergency = cfg.emergency_obs if emergency is None else emergency
         out = self._obs_e if emergency else self._obs_l
         self._fill_obs_par()
-        _fast.build_obs(self.win, self.sn, self.connected, False, self.setting, self.obs_par, self.sizes_p,
-                        self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, emergency, out)
+        kernels.build_obs(self.win, self.sn, self.connected, False, self.setting, self.obs_par, self.sizes_p,
+                          self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, emergency, out)
         return out.astype(np.float32)
 
     def state_obs(self) -> np.ndarray:
         cfg = self.cfg
         self._fill_obs_par()
-        _fast.build_state(self.win, self.sn, self.connected, False, self.setting, self.obs_par, self.sizes_p,
-                          self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, self.angle,
-                          self.sep_deg, self._state)
+        kernels.build_state(self.win, self.sn, self.connected, False, self.setting, self.obs_par, self.sizes_p,
+                            self.steps, self.t_dist, cfg.control_interval, cfg.horizon, self.les, self.angle,
+                            self.sep_deg, self._state)
         return self._state.astype(np.float32)
 
     # ---------------- infos ----------------

@@ -14,7 +14,7 @@ each agent's own DG and terms of the team, and each interval's increment is char
   Category III, judged on the last voltage and frequency samples before the order and the
   timers of :func:`dgenv.envs.cost.update_held`, which restart while the DG is disconnected;
   the J cap, the timers and the trip rule are evaluated over the batch by compiled
-  equivalents of the cost module's functions (:mod:`dgenv.envs._fast_v1`), tested equal to them).
+  equivalents of the cost module's functions (:mod:`dgenv.envs.core_v1_kernels`), tested equal to them).
 - **team**, charged to every agent: ``w_ens * P_dead * T`` (the load of islands without a source,
   :func:`dgenv.envs.cost.dead_load_mw`, in the switching state at the interval's end), and
   when the episode ends at ``t_e < H``: after a failure ``w_gen * sum P0_i (H - t_e)`` over the
@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _fast_v1
+from . import core_v1_kernels as kernels_v1
 from .cost import (
     F_RIDE_THROUGH_HZ,
     KWH_PER_MWS,
@@ -98,15 +98,15 @@ class CostLedger:
         """Charges of the breaker actions ordered at ``t`` (``(n,)`` s, the interval's start):
         ``disc``, ``reco`` ``(n, A)`` bool; ``v_pu``, ``f_hz`` ``(n, A)`` the DGs' last terminal
         voltage and frequency samples. Starts this interval's charges (compiled,
-        :func:`dgenv.envs._fast_v1.switching_charges`)."""
+        :func:`dgenv.envs.core_v1_kernels.switching_charges`)."""
         self.step_own[idx] = 0.0
         self.step_team[idx] = 0.0
         if not (disc.any() or reco.any()):
             return
         w = self.weights
-        _fast_v1.switching_charges(idx, disc, reco, t, v_pu, f_hz, self.fn, self.held, self.p0, self.horizon,
-                                   KWH_PER_MWS, w.w_gen, w.rt_trip_s, V_CEASE, self._f_band, self._t_min,
-                                   self.step_own, self.terms["e_gen_kwh"], self.terms["rt_trip_kwh"])
+        kernels_v1.switching_charges(idx, disc, reco, t, v_pu, f_hz, self.fn, self.held, self.p0, self.horizon,
+                                     KWH_PER_MWS, w.w_gen, w.rt_trip_s, V_CEASE, self._f_band, self._t_min,
+                                     self.step_own, self.terms["e_gen_kwh"], self.terms["rt_trip_kwh"])
 
     def dead_mw(self, entry, bs) -> np.ndarray:
         """Load (MW) of islands without a source in the present network state of slots ``bs``
@@ -132,15 +132,15 @@ class CostLedger:
 
     def charge_interval(self, idx, dead_mw, j_lca, win, new: int, period: float, connected) -> None:
         """This interval's J and dead-load charges for slots ``idx`` (compiled,
-        :func:`dgenv.envs._fast_v1.charge_interval`): ``dead_mw`` ``(n,)`` MW, ``j_lca`` ``(n, A)``
+        :func:`dgenv.envs.core_v1_kernels.charge_interval`): ``dead_mw`` ``(n,)`` MW, ``j_lca`` ``(n, A)``
         the DGs' J so far, ``win`` the observation windows (the last ``new`` voltage samples,
         ``period`` s apart, advance the ride-through timers), ``connected`` ``(n, A)`` after the
         interval's switching."""
         w = self.weights
-        _fast_v1.charge_interval(idx, dead_mw, j_lca, self.p0, w.w_j, w.w_gen * w.rt_trip_s * KWH_PER_MWS, w.w_ens,
-                                 KWH_PER_MWS, self.T, win, int(new), float(period), self._limits, self._below,
-                                 connected, self.held, self.jcost, self.step_own, self.step_team,
-                                 self.terms["e_ns_kwh"], self.terms["j_lca"], self.terms["j_cost_kwh"])
+        kernels_v1.charge_interval(idx, dead_mw, j_lca, self.p0, w.w_j, w.w_gen * w.rt_trip_s * KWH_PER_MWS, w.w_ens,
+                                   KWH_PER_MWS, self.T, win, int(new), float(period), self._limits, self._below,
+                                   connected, self.held, self.jcost, self.step_own, self.step_team,
+                                   self.terms["e_ns_kwh"], self.terms["j_lca"], self.terms["j_cost_kwh"])
 
     def charge_end(self, entries, bs, left, failed, connected) -> None:
         """The rest of the horizon of the episodes that ended early in slots ``bs`` (``entries``

@@ -38,7 +38,7 @@ of one island / 180 degrees (1), and the episode time / horizon (1).
 
 from __future__ import annotations
 
-from ._fast import OBS_CLIP, V_SCALE, W_SCALE  # the compiled builders own the constants
+from .core_kernels import OBS_CLIP, V_SCALE, W_SCALE  # the compiled builders own the constants
 
 __all__ = ["OBS_CLIP", "V_SCALE", "W_SCALE", "ObservationSpec"]
 

@@ -54,7 +54,7 @@ and every benchmark metric other than the reward are unchanged. The default is F
 numbers and policies computed with the per-agent penalty keep their meaning; the policy trained
 with ``failure_shared=True`` is documented in ``train/README.md``.
 
-**Ride-through envelope** (:func:`envelope`; evaluated by ``_fast.ride_through_sample``): IEEE Std
+**Ride-through envelope** (:func:`envelope`; evaluated by ``core_kernels.ride_through_sample``): IEEE Std
 1547-2018, abnormal operating performance **Category II**, Table 15 (voltage ride-through requirements) with the default
 clearing times of Table 14 for the bands where Table 15 requires no ride-through. A sample is
 *outside the envelope* when the terminal voltage has been continuously

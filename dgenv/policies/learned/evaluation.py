@@ -4,7 +4,7 @@ set, with the benchmark's own episode loop and metrics, so that a trainer's lear
 
 ``EVAL_FIELDS`` are the columns of a trainer's ``eval.csv`` (one row per evaluation), which
 ``dgenv study`` reads for its learning curves: ``agent_steps`` (agent-steps trained so far),
-``wall_s`` (seconds since training started), then :func:`dgenv.benchmark.summarise`'s
+``wall_s`` (seconds since training started), then :func:`dgenv.policy_benchmark.summarise`'s
 ``cost_mean`` (episode cost, kWh-equivalent, ``docs/benchmark.md``), ``secure_share``,
 ``stable_share``, ``j_lca_mean`` (pu^2 s) and ``return_mean``. Decisions made during training
 (the best checkpoint) use the ``val`` set only.
@@ -20,9 +20,9 @@ def evaluate_policy(policy, env_name: str, scenarios="val", n: int = None, seed:
     """``policy`` (a benchmark policy: :data:`dgenv.policies.registry.LEARNED_LOADERS`, or a built-in from
     :func:`dgenv.policies.make_policy`) on the first ``n`` scenarios (all when None) of set
     ``scenarios`` of task ``env_name``, in the environment the benchmark would give it (its
-    ``env_options``, ``agent_death=False``); returns :func:`dgenv.benchmark.summarise`'s row."""
-    from ...benchmark import evaluate, summarise
+    ``env_options``, ``agent_death=False``); returns :func:`dgenv.policy_benchmark.summarise`'s row."""
     from ...envs import info_for, make_parallel
+    from ...policy_benchmark import evaluate, summarise
     from ...scenarios import get_set
 
     info = info_for(env_name)

@@ -1,4 +1,5 @@
-"""Compiled bookkeeping of the environments' step: windows, indices, checks, observations.
+"""The compiled kernels of :mod:`dgenv.envs.core`: the per-step bookkeeping of the environments
+(windows, indices, checks, observations), shared with :mod:`dgenv.envs.core_v1`.
 
 These loops only turn the engine's records into the RL quantities of ``docs/environments.md``
 (the J_LCA increments, the ride-through and collapse counters, the angle checks, rewards,

@@ -1,7 +1,8 @@
-"""Compiled bookkeeping of the v1 step: action decoding, the references' ramps, masks, the
-synchro-check and the lever observation channels (``dgenv.envs.core_v1``).
+"""The compiled kernels of :mod:`dgenv.envs.core_v1`: the bookkeeping of the v1 step (action
+decoding, the references' ramps, masks, the synchro-check, the lever observation channels,
+rewards) and the cost ledger's charges (:mod:`dgenv.envs.cost_reward`).
 
-Like :mod:`dgenv.envs._fast` these loops hold no device physics: they turn actions into
+Like :mod:`dgenv.envs.core_kernels` these loops hold no device physics: they turn actions into
 parameter values and records into RL quantities. Numba caches them by this file only, so every
 column index they read is passed in as an argument.
 """

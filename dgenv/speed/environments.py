@@ -1,4 +1,4 @@
-"""``dgenv bench --env --json``: environment steps per second with random actions.
+"""Environment speed (``dgenv bench --env --json``): environment steps per second with random actions.
 
 Two measurements per case, both with the default options (20 ms control interval, discrete
 actions, the default scenario list) and uniformly random actions (the agents' own legal
@@ -45,8 +45,8 @@ def _legal(mask, u) -> int:
 
 
 def _single(case: str, steps: int, seed: int, version: int = 0) -> dict:
-    from . import make_parallel
-    from .defaults import ENVS, ENVS_V1
+    from ..envs import make_parallel
+    from ..envs.defaults import ENVS, ENVS_V1
 
     env = make_parallel((ENVS_V1 if version else ENVS)[case].name)
     rng = np.random.default_rng(seed)
@@ -77,9 +77,9 @@ def _single(case: str, steps: int, seed: int, version: int = 0) -> dict:
 
 
 def _batched(case: str, num_envs: int, steps: int, seed: int, version: int = 0, keep: bool = False) -> dict:
+    from ..envs.v1 import DGVectorEnvV1
+    from ..envs.vector import DGVectorEnv
     from ..sim import engine
-    from .v1 import DGVectorEnvV1
-    from .vector import DGVectorEnv
 
     vec = (DGVectorEnvV1 if version else DGVectorEnv)(case, num_envs=num_envs)
     vec.reset(seed=seed)
@@ -126,11 +126,11 @@ def env_bench(json: bool = True, quick: bool = False, cases=CASES, num_envs: int
     after its v0 task; ``progress``: a bar of the cases on stderr. ``json`` is accepted for the
     CLI's symmetry; the result is always a plain dict of numbers and strings.
     """
-    from ..bench import Stages, _machine
+    from .common import Stages, machine
 
     single_steps, batched_steps = (300, 20) if quick else (3000, 150)
     out = {"what": "steps per second with random actions, 20 ms control interval, default scenarios",
-           "machine": _machine(), "simulator": "serial kernel (num_threads=1, the environments' default)",
+           "machine": machine(), "simulator": "serial kernel (num_threads=1, the environments' default)",
            "targets": {"single_steps_per_s": TARGET_SINGLE, "batched_env_steps_per_s": TARGET_BATCHED},
            "single": {}, "batched": {}}
     new, keep = {"single": {}, "batched": {}}, {}

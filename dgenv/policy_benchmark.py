@@ -310,8 +310,8 @@ def _report(env_name, case, set_name, n, seed, summary, failure_shared=False, sc
             f"Case `{case}`, {n} scenarios (the same for every policy), seed {seed}.{shared}\n\n"
             + markdown_table(summary)
             + "".join(f"\nNote: `{p}`: {text}.\n" for p, text in (notes or {}).items())
-            + "\nDefinitions (`dgenv/benchmark.py`): J_LCA is summed over the DGs and stops accumulating when an "
-              "episode fails, so read it with the stable share; interval of J_LCA: percentile bootstrap of the "
+            + "\nDefinitions (`dgenv/policy_benchmark.py`): J_LCA is summed over the DGs and stops accumulating "
+              "when an episode fails, so read it with the stable share; interval of J_LCA: percentile bootstrap of the "
               "mean; stable share: Wilson interval; DGs online: breakers closed at the end over all DGs; ENS: DG "
               "power at reset x time from disconnection (or failure) to the horizon; decision time: the policy's "
               "wall time per control interval.\n" + score_part + "\n![benchmark](benchmark.png)\n")

@@ -1,0 +1,139 @@
+"""Simulator speed: dgenv against ANDES on the same IEEE-37 (3 MT) fault, in one run.
+
+Scenario: ``ieee37_3mt`` without the ROWEN/LFPI prime movers (ANDES has neither; constant
+torque in both tools), a 100 ms fault (x = 1e-4 pu) at bus 4, the end of line 4-5, line kept,
+5 s simulated. Timed: the time-domain simulation only (ANDES ``TDS.run``, dgenv
+``Simulator.run`` after a warm-up that compiles the kernel), best of ``repeat`` runs.
+
+Reported: ANDES at its default step (1/30 s) and at dgenv's default step for the case
+(``engine.choose_step``: 5 ms here); dgenv single-scenario time
+and ``ratio_single`` (ANDES default step / dgenv); batched throughput (scenario-seconds per
+wall second) for B = 1, 64, 1024 with clearing times spread over 50-150 ms, and
+``ratio_batched`` (dgenv B = 1024 throughput / ANDES default-step throughput). Accuracy: the
+largest rotor-angle and speed error of each run against a fine-step reference (dgenv RK4 at
+0.25 ms, itself validated against ANDES in tests/test_validation_andes.py).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..cases import load_case
+from ..sim.engine import Simulator
+from ..sim.events import line_fault
+from .common import Stages, machine
+
+T_END = 5.0
+FAULT = dict(a=4, b=5, t_on=1.0, t_off=1.1, mode="keep", x=1e-4)
+
+def _events(net, t_off=FAULT["t_off"]):
+    return line_fault(net, FAULT["a"], FAULT["b"], FAULT["t_on"], t_off, FAULT["mode"], x=FAULT["x"])
+
+
+def _dgenv_run(case, batch, dt=None, record="gens", clear=None):
+    sim = Simulator(case, batch=batch, dt=dt, record=record)
+    clear = np.full(batch, FAULT["t_off"]) if clear is None else clear
+    for b in range(batch):
+        sim.add_events(_events(sim.system.net, float(clear[b])), scenarios=[b])
+    t0 = time.perf_counter()
+    traj = sim.run(T_END)
+    return time.perf_counter() - t0, traj
+
+
+def _errors(t, delta, omega, ref):
+    d = np.array([np.interp(t, ref.t, ref.delta[0, :, k]) for k in range(ref.delta.shape[2])]).T
+    w = np.array([np.interp(t, ref.t, ref.omega[0, :, k]) for k in range(ref.omega.shape[2])]).T
+    mask = np.ones_like(t, dtype=bool)
+    for te in (FAULT["t_on"], FAULT["t_off"]):
+        mask &= np.abs(t - te) > 0.07      # one ANDES default step either side of the events
+    return {"angle_deg": float(np.degrees(np.abs(delta - d)[mask].max())),
+            "speed_pu": float(np.abs(omega - w)[mask].max())}
+
+
+def _case_speeds(repeat: int) -> dict:
+    """Single-scenario wall time per simulated second of the full cases (with their prime
+    movers and controllers) on a 50 ms fault each, and the ratio to ``ieee37_3mt``."""
+    faults = {"ieee37_3mt": (4, 5), "ieee37_mt_sofc": (4, 5), "aens": (3, 4)}
+    out = {}
+    for name, (a, b) in faults.items():
+        case = load_case(name)
+
+        def once():
+            sim = Simulator(case, record="gens")
+            sim.add_events(line_fault(sim.system.net, a, b, 1.0, 1.05, "keep"))
+            t0 = time.perf_counter()
+            sim.run(T_END)
+            return time.perf_counter() - t0, sim.dt
+
+        once()
+        wall, dt = min(once() for _ in range(repeat))
+        out[name] = {"dt_s": dt, "wall_s_per_sim_s": wall / T_END}
+    base = out["ieee37_3mt"]["wall_s_per_sim_s"]
+    for v in out.values():
+        v["ratio_to_ieee37_3mt"] = v["wall_s_per_sim_s"] / base
+    return out
+
+
+def run_bench(quick: bool = False, repeat: int = 3, progress: bool = True) -> dict:
+    """Measure and return the benchmark record (see the module docstring); ``progress``: a bar of
+    the stages on stderr."""
+    sizes = (1, 8) if quick else (1, 64, 1024)
+    stages = Stages(["compile", "reference", "single"] + [f"B = {b}" for b in sizes] + ["cases", "ANDES"],
+                    "dgenv bench", progress)
+    try:
+        return _run_bench(quick, repeat, sizes, stages)
+    finally:
+        stages.close()
+
+
+def _run_bench(quick, repeat, sizes, stages) -> dict:
+    case = load_case("ieee37_3mt", without=("LFPI", "ROWEN"))
+    stages.next("compile")
+    _dgenv_run(case, 2)                                  # compile
+    stages.next("reference")
+    _, ref = _dgenv_run(case, 1, dt=0.00025)
+    out = {"scenario": "ieee37_3mt (no ROWEN/LFPI), 100 ms fault at bus 4 (line 4-5 kept), 5 s",
+           "machine": machine()}
+    stages.next("single")
+    single = min(_dgenv_run(case, 1)[0] for _ in range(repeat))
+    _, tr = _dgenv_run(case, 1)
+    dt = Simulator(case, record="none").dt
+    out["dgenv"] = {"dt_s": dt, "wall_s": single,
+                    "error_vs_fine": _errors(tr.t, tr.delta[0], tr.omega[0], ref)}
+    thr = {}
+    for b in sizes:
+        stages.next(f"B = {b}")
+        clear = FAULT["t_on"] + np.linspace(0.05, 0.15, b)
+        wall = min(_dgenv_run(case, b, clear=clear)[0] for _ in range(1 if b > 64 else repeat))
+        thr[str(b)] = b * T_END / wall
+    out["dgenv"]["throughput_scenario_s_per_s"] = thr
+    stages.next("cases")
+    out["cases"] = _case_speeds(repeat)
+    stages.next("ANDES")
+    try:
+        from ..validation.andes_run import run_andes
+        from ..validation.compare import to_andes_events
+    except ImportError:          # pragma: no cover - ANDES is a test extra
+        out["andes"] = None
+        return out
+    events = to_andes_events(_events(Simulator(case, record="none").system.net))
+    andes = {}
+    for label, step in (("default", None), ("dgenv_step", None if quick else dt)):
+        if label == "dgenv_step" and quick:
+            continue
+        runs = [run_andes(case.to_dict(), events, T_END, step) for _ in range(1 if step else repeat)]
+        best = min(runs, key=lambda r: r["tds_wall_s"])
+        gens = tr.gen_ids
+        delta = np.column_stack([best[f"{g}.delta_rad"] for g in gens])
+        omega = np.column_stack([best[f"{g}.omega_pu"] for g in gens])
+        andes[label] = {"tstep_s": best["tstep"], "wall_s": best["tds_wall_s"], "suspect": best["suspect"],
+                        "error_vs_fine": _errors(best["t"], delta, omega, ref)}
+    out["andes"] = andes
+    a = andes["default"]["wall_s"]
+    out["ratio_single"] = a / single
+    big = str(sizes[-1])
+    out["ratio_batched"] = thr[big] / (T_END / a)
+    out["ratio_batched_B"] = int(big)
+    return out
