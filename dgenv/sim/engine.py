@@ -44,11 +44,10 @@ from .kernel import (
     ST_NONFINITE,
     ST_OK,
     ST_OVERSPEED,
-    _run_one,
     derivatives_at,
     record_point,
     run_batch,
-    skip_stopped,
+    run_serial,
     work_arrays,
 )
 from .models import REGISTRY
@@ -82,29 +81,6 @@ def available_memory() -> int:
 
 def _time_of(timed_action):
     return timed_action[0]
-
-
-@jit
-def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-               zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
-               rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop,
-               sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
-    """``kernel.run_batch`` in the calling thread, one scenario after the other.
-
-    Same arguments and results; no thread pool is woken, which is faster for small batches and
-    on a machine whose other cores are busy (``Simulator(parallel=False)``).
-    """
-    for b in range(x.shape[0]):
-        if skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
-            continue
-        c, s, ts = _run_one(b, x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-                            zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
-                            rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc,
-                            sc_i, sc_v, sc_n, sc_w, sc_o, sc_m)
-        cur[b] = c
-        if s != ST_OK:
-            status[b] = s
-            t_stop[b] = ts
 
 
 @jit
@@ -741,10 +717,10 @@ class Simulator:
         rd, ro, rv, rp, rq = (np.empty((self.batch, nrec, ng)) for _ in range(5))
         rb = np.empty((self.batch, nrec, nb_ if self.record == "all" else 0), dtype=np.complex128)
         sys_ = self.system
-        self._run(self.x, step0, self.dt, nsteps, self.record_every, self.mach, self.exc, self.pss, self.gov,
-                  self._cur, sw_t, sw_s, nsw, zp, vcp, zop, vcop, gonp, zsp, zsip, zspp, sys_.zip_vmin,
-                  self.omega_limit, rd, ro, rv, rp, rq, rb, self.j_speed, self.status, self.t_stop,
-                  *self._work)
+        clock = (step0, self.dt, nsteps, self.record_every, float(sys_.zip_vmin), self.omega_limit)
+        self._run(clock, (self.x, self.mach, self.exc, self.pss, self.gov, self._cur), (sw_t, sw_s, nsw),
+                  (zp, vcp, zop, vcop, gonp, zsp, zsip, zspp), (rd, ro, rv, rp, rq, rb),
+                  (self.j_speed, self.status, self.t_stop), self._work)
         self._step = step0 + nsteps
         times = (step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt
         chunk = Trajectory(sys_, times, rd, ro, rv, rp, rq, rb if self.record == "all" else None)

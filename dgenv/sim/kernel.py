@@ -400,30 +400,26 @@ def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_
 
 
 @jit
-def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts, sw_ss, nsws,
-             zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
-             rec_deltas, rec_omegas, rec_vts, rec_pes, rec_qes, rec_vbuses, jaccs, sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
-    """Integrate scenario ``b`` of the batch arrays (as :func:`run_batch` takes them) over
+def _run_one(b, clock, state, sched, net, rec, jacc, work):
+    """Integrate scenario ``b`` of the batch (the grouped arrays of :func:`run_batch`) over
     ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
 
     The first RK4 stage of each step is the evaluation at the step's start; records at a
     step boundary reuse it, and only the final record needs an evaluation of its own (the
-    network and outputs, without the derivatives).
-    ``sc_i``, ``sc_v``, ``sc_n``: the network scratch of every scenario (:func:`zip_scratch`'s
-    ``iinj``, ``v``, ``nw``), kept by the caller from one call to the next so that the ZIP
-    solution starts from the last one; ``sc_w``, ``sc_o``, ``sc_m``: work arrays
-    (:func:`work_arrays`). The scenario is running at the start; it stops (status != 0, NaN
-    records from then on) when its state diverges. The batch arrays are passed whole and
-    sliced here rather than by the caller (fewer arguments per call).
-    The ``*pool`` arrays have one row per network condition in the pool (``Simulator``): the
-    reduced matrices, the ZIP scale, and the ZIP constants ``zsi``, ``zsp`` of the operating
-    point the condition belongs to (scenarios of one batch may start from different points).
+    network and outputs, without the derivatives). The ZIP solution starts from the scenario's
+    last one (its scratch in ``work``). The scenario is running at the start; it stops
+    (status != 0, NaN records from then on) when its state diverges. The batch arrays are
+    passed whole and sliced here.
     """
+    step0, h, nsteps, rec_every, vmin, omega_limit = clock
+    xs, mps, eps, pps, gps, curs = state
+    sw_ts, sw_ss, nsws = sched
+    zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool = net
     x, mp, ep, pp, gp, cur = xs[b], mps[b], eps[b], pps[b], gps[b], curs[b]
     sw_t, sw_s, nsw = sw_ts[b], sw_ss[b], nsws[b]
-    rec_delta, rec_omega, rec_vt, rec_pe, rec_qe = rec_deltas[b], rec_omegas[b], rec_vts[b], rec_pes[b], rec_qes[b]
-    rec_vbus, jacc = rec_vbuses[b], jaccs[b]
-    iinj, v, nw, w, out, om0 = sc_i[b], sc_v[b], sc_n[b], sc_w[b], sc_o[b], sc_m[b]
+    rec_delta, rec_omega, rec_vt, rec_pe, rec_qe = rec[0][b], rec[1][b], rec[2][b], rec[3][b], rec[4][b]
+    rec_vbus, jacc = rec[5][b], jacc[b]
+    iinj, v, nw, w, out, om0 = work[0][b], work[1][b], work[2][b], work[3][b], work[4][b], work[5][b]
     ng = x.shape[0]
     nz = zsipool.shape[1]
     p = 0
@@ -488,44 +484,68 @@ def _run_one(b, xs, step0, h, nsteps, rec_every, mps, eps, pps, gps, curs, sw_ts
     return cur, st, t_stop
 
 
+@jit
+def _advance_scenario(b, clock, state, sched, net, rec, result, work):
+    """The body shared by :func:`run_batch` and :func:`run_serial`: scenario ``b`` advanced, or,
+    when it is not running, given its last switching state and NaN records without a call of
+    :func:`_run_one`; its condition, status and stop time written back."""
+    jacc, status, t_stop = result
+    cur, sw_s, nsw = state[5], sched[1], sched[2]
+    if status[b] != ST_OK:
+        if nsw[b] > 0:
+            cur[b] = sw_s[b, nsw[b] - 1]
+        rec[0][b] = np.nan
+        rec[1][b] = np.nan
+        rec[2][b] = np.nan
+        rec[3][b] = np.nan
+        rec[4][b] = np.nan
+        rec[5][b] = np.nan
+        return
+    c, s, ts = _run_one(b, clock, state, sched, net, rec, jacc, work)
+    cur[b] = c
+    if s != ST_OK:
+        status[b] = s
+        t_stop[b] = ts
+
+
 @jit(parallel=True)
-def run_batch(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-              zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
-              rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop,
-              sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
-    """Advance every scenario ``b`` of the batch by ``nsteps`` steps of ``h`` from ``step0*h``.
+def run_batch(clock, state, sched, net, rec, result, work):
+    """Advance every scenario ``b`` of the batch by ``nsteps`` steps of ``h`` from ``step0 * h``,
+    the scenarios on numba's thread pool. The arguments, grouped (``B`` scenarios):
 
-    ``sc_*``: per-scenario scratch, ``(B, ...)`` stacks of :func:`zip_scratch`'s arrays and of
-    :func:`_run_one`'s work arrays (:func:`work_arrays`).
+    - ``clock``: ``(step0, h, nsteps, rec_every, vmin, omega_limit)`` (the ZIP loads' voltage
+      threshold ``vmin`` and the speed guard ride along as the call's scalars);
+    - ``state``: ``(x, mach, exc, pss, gov, cur)``: states ``(B, ng, NSTATE)``, parameter rows
+      and the pool index of each scenario's network condition (updated);
+    - ``sched``: ``(sw_t, sw_s, nsw)``: switching times, pool states after them, and counts;
+    - ``net``: the pool, one row per network condition: ``(Zred, Vc, Zout, Vcout, gen_on,
+      zip_scale, zip_si, zip_sp)``;
+    - ``rec``: ``(delta, omega, vt, pe, qe, vbus)`` records ``(B, nrec, .)``, written;
+    - ``result``: ``(j_speed, status, t_stop)``, updated;
+    - ``work``: per-scenario scratch (:func:`work_arrays`), kept between calls.
     """
+    step0, h, nsteps, rec_every, vmin, omega_limit = clock
+    x, mp, ep, pp, gp, cur = state
+    sw_t, sw_s, nsw = sched
+    z, vc, zo, vco, gon, zs, zsi, zsp = net
+    rd, ro, rv, rp, rq, rb = rec
+    jacc, status, t_stop = result
+    w0, w1, w2, w3, w4, w5 = work
+    # the parallel loop takes arrays and scalars only (numba's parfor lowering does not pass
+    # tuples of arrays into its threads): the groups are rebuilt inside
     for b in nb.prange(x.shape[0]):
-        if skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
-            continue
-        c, s, ts = _run_one(b, x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-                            zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
-                            rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc,
-                            sc_i, sc_v, sc_n, sc_w, sc_o, sc_m)
-        cur[b] = c
-        if s != ST_OK:
-            status[b] = s
-            t_stop[b] = ts
+        _advance_scenario(b, (step0, h, nsteps, rec_every, vmin, omega_limit), (x, mp, ep, pp, gp, cur),
+                          (sw_t, sw_s, nsw), (z, vc, zo, vco, gon, zs, zsi, zsp), (rd, ro, rv, rp, rq, rb),
+                          (jacc, status, t_stop), (w0, w1, w2, w3, w4, w5))
 
 
-@jit(inline="always")
-def skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
-    """For the loops over a batch: whether scenario ``b`` is not running; if so, give it its
-    last switching state and NaN records here, without the cost of a call to :func:`_run_one`."""
-    if status[b] == ST_OK:
-        return False
-    if nsw[b] > 0:
-        cur[b] = sw_s[b, nsw[b] - 1]
-    rec_delta[b] = np.nan
-    rec_omega[b] = np.nan
-    rec_vt[b] = np.nan
-    rec_pe[b] = np.nan
-    rec_qe[b] = np.nan
-    rec_vbus[b] = np.nan
-    return True
+@jit
+def run_serial(clock, state, sched, net, rec, result, work):
+    """:func:`run_batch` in the calling thread, one scenario after the other: same arguments and
+    results; no thread pool is woken, which is faster for small batches and on a machine whose
+    other cores are busy (``Simulator(parallel=False)``)."""
+    for b in range(state[0].shape[0]):
+        _advance_scenario(b, clock, state, sched, net, rec, result, work)
 
 
 @jit
