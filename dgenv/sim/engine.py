@@ -93,17 +93,26 @@ def _reset_rows(b, pt, x, x0, mach, mach0, exc, exc0, pss, pss0, gov, gov0, stat
     for i in range(b.shape[0]):
         r = b[i]
         p = pt[i]
-        x[r] = x0[p]
-        mach[r] = mach0[p]
-        exc[r] = exc0[p]
-        pss[r] = pss0[p]
-        gov[r] = gov0[p]
+        _copy_rows(x[r], x0[p])
+        _copy_rows(mach[r], mach0[p])
+        _copy_rows(exc[r], exc0[p])
+        _copy_rows(pss[r], pss0[p])
+        _copy_rows(gov[r], gov0[p])
         status[r] = ST_OK
         t_stop[r] = np.nan
-        j_speed[r] = 0.0
-        iinj[r] = 0.0
-        nw[r] = 0.0
+        j_speed[r, :] = 0.0
+        iinj[r, :] = 0.0
+        nw[r, :, :] = 0.0
         cur[r] = k0[p]
+
+
+@jit(inline="always")
+def _copy_rows(dst, src):
+    """``dst[:, :] = src`` as plain loops (a broadcasting assignment compiles numba's shape-error
+    machinery, seconds of a cold start)."""
+    for g in range(dst.shape[0]):
+        for k in range(dst.shape[1]):
+            dst[g, k] = src[g, k]
 
 
 RK4_REAL_BOUND = 2.785   # RK4 is stable for a real eigenvalue lambda < 0 while h*|lambda| <= 2.785

@@ -200,7 +200,7 @@ def zip_scratch(ng, ninj, nz):
     return iinj, v, nw
 
 
-@jit
+@jit(inline="always")
 def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out):
     """State derivatives ``dx`` of one scenario. ``out[g] = (vt, pe, omega, qe)`` for recording.
 
@@ -208,21 +208,24 @@ def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v
     currents from one evaluation to the next as the ZIP solution's start, ``nw`` the kept
     Jacobian factors).
     """
-    _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out, True)
-
-
-@jit
-def _outputs(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, iinj, v, nw, out):
-    """The network solution and ``out`` of :func:`_evaluate` without the state derivatives (a
-    record at the end of a call, whose derivatives the next call evaluates afresh)."""
-    _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, x, iinj, v, nw, out, False)
+    _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out)
 
 
 @jit(inline="always")
-def _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out, derivs):
-    """:func:`_evaluate`; with ``derivs`` False only the network solution and ``out`` (``dx``
-    is not touched)."""
+def _outputs(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, iinj, v, nw, out):
+    """The network solution and ``out`` of :func:`_evaluate` without the state derivatives (a
+    record at the end of a call, whose derivatives the next call evaluates afresh)."""
+    _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, x[:0], iinj, v, nw, out)
+
+
+@jit
+def _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out):
+    """:func:`_evaluate`; given a ``dx`` without rows (:func:`_outputs`), only the network
+    solution and ``out``. Compiled once for both callers, with one signature (inlined into
+    each, or with a literal flag argument, its device equations were compiled twice: a third of
+    a cold start's compile time)."""
     ng = x.shape[0]
+    derivs = dx.shape[0] == ng
     nz = zsi.shape[0]
     e0 = ng + nz                      # v[e0 + g]: EMF of machine g; iinj[e0 + g]: its frame rotation
     for g in range(ng):

@@ -337,4 +337,6 @@ class DynamicSystem:
         vfull[kn] = self.pf.v[kn]
         inj = self.inj_bus
         zip_scale = scale[self.zip_bus] * (~zero[self.zip_bus])
-        return (zfull[np.ix_(inj, inj)], vfull[inj], zfull[:, inj], vfull, gen_on.astype(np.float64), zip_scale)
+        # C order throughout, as the Simulator's pool stores them: one compiled signature for both
+        return (np.ascontiguousarray(zfull[np.ix_(inj, inj)]), vfull[inj], np.ascontiguousarray(zfull[:, inj]), vfull,
+                gen_on.astype(np.float64), zip_scale)
