@@ -44,11 +44,10 @@ from .kernel import (
     ST_NONFINITE,
     ST_OK,
     ST_OVERSPEED,
-    _run_one,
     derivatives_at,
     record_point,
     run_batch,
-    skip_stopped,
+    run_serial,
     work_arrays,
 )
 from .models import REGISTRY
@@ -85,29 +84,6 @@ def _time_of(timed_action):
 
 
 @jit
-def run_serial(x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-               zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
-               rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc, status, t_stop,
-               sc_i, sc_v, sc_n, sc_w, sc_o, sc_m):
-    """``kernel.run_batch`` in the calling thread, one scenario after the other.
-
-    Same arguments and results; no thread pool is woken, which is faster for small batches and
-    on a machine whose other cores are busy (``Simulator(parallel=False)``).
-    """
-    for b in range(x.shape[0]):
-        if skip_stopped(b, status, cur, sw_s, nsw, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
-            continue
-        c, s, ts = _run_one(b, x, step0, h, nsteps, rec_every, mp, ep, pp, gp, cur, sw_t, sw_s, nsw,
-                            zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool, vmin, omega_limit,
-                            rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus, jacc,
-                            sc_i, sc_v, sc_n, sc_w, sc_o, sc_m)
-        cur[b] = c
-        if s != ST_OK:
-            status[b] = s
-            t_stop[b] = ts
-
-
-@jit
 def _reset_rows(b, pt, x, x0, mach, mach0, exc, exc0, pss, pss0, gov, gov0, status, t_stop, j_speed, iinj, nw,
                 cur, k0):
     """:meth:`Simulator.reset` of the scenarios ``b`` in one compiled pass: states and parameter
@@ -117,17 +93,26 @@ def _reset_rows(b, pt, x, x0, mach, mach0, exc, exc0, pss, pss0, gov, gov0, stat
     for i in range(b.shape[0]):
         r = b[i]
         p = pt[i]
-        x[r] = x0[p]
-        mach[r] = mach0[p]
-        exc[r] = exc0[p]
-        pss[r] = pss0[p]
-        gov[r] = gov0[p]
+        _copy_rows(x[r], x0[p])
+        _copy_rows(mach[r], mach0[p])
+        _copy_rows(exc[r], exc0[p])
+        _copy_rows(pss[r], pss0[p])
+        _copy_rows(gov[r], gov0[p])
         status[r] = ST_OK
         t_stop[r] = np.nan
-        j_speed[r] = 0.0
-        iinj[r] = 0.0
-        nw[r] = 0.0
+        j_speed[r, :] = 0.0
+        iinj[r, :] = 0.0
+        nw[r, :, :] = 0.0
         cur[r] = k0[p]
+
+
+@jit(inline="always")
+def _copy_rows(dst, src):
+    """``dst[:, :] = src`` as plain loops (a broadcasting assignment compiles numba's shape-error
+    machinery, seconds of a cold start)."""
+    for g in range(dst.shape[0]):
+        for k in range(dst.shape[1]):
+            dst[g, k] = src[g, k]
 
 
 RK4_REAL_BOUND = 2.785   # RK4 is stable for a real eigenvalue lambda < 0 while h*|lambda| <= 2.785
@@ -741,10 +726,10 @@ class Simulator:
         rd, ro, rv, rp, rq = (np.empty((self.batch, nrec, ng)) for _ in range(5))
         rb = np.empty((self.batch, nrec, nb_ if self.record == "all" else 0), dtype=np.complex128)
         sys_ = self.system
-        self._run(self.x, step0, self.dt, nsteps, self.record_every, self.mach, self.exc, self.pss, self.gov,
-                  self._cur, sw_t, sw_s, nsw, zp, vcp, zop, vcop, gonp, zsp, zsip, zspp, sys_.zip_vmin,
-                  self.omega_limit, rd, ro, rv, rp, rq, rb, self.j_speed, self.status, self.t_stop,
-                  *self._work)
+        clock = (step0, self.dt, nsteps, self.record_every, float(sys_.zip_vmin), self.omega_limit)
+        self._run(clock, (self.x, self.mach, self.exc, self.pss, self.gov, self._cur), (sw_t, sw_s, nsw),
+                  (zp, vcp, zop, vcop, gonp, zsp, zsip, zspp), (rd, ro, rv, rp, rq, rb),
+                  (self.j_speed, self.status, self.t_stop), self._work)
         self._step = step0 + nsteps
         times = (step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt
         chunk = Trajectory(sys_, times, rd, ro, rv, rp, rq, rb if self.record == "all" else None)
