@@ -388,11 +388,12 @@ class EpisodeCore:
         speed = (0.0, 0.0, 0.0) if cfg.f_limits_hz is None else \
             (cfg.f_limits_hz[0] / case.freq, cfg.f_limits_hz[1] / case.freq, cfg.t_freq)
         w = cfg.weights
-        self._par = np.array([cfg.obs_sample_period, cfg.v_collapse, cfg.t_collapse, cfg.los_deg, cfg.n_steps,
-                              w.w_speed, w.w_disconnect, w.w_offline, w.w_voltage, w.w_instability,
-                              float(cfg.allow_reconnect), cfg.control_interval, float(self.has_inf),
-                              *speed, float(cfg.agent_death),
-                              float(cfg.failure_shared)])           # the constants of core_kernels.post_step
+        f = float
+        self._settings = kernels.StepSettings(
+            f(cfg.obs_sample_period), f(cfg.v_collapse), f(cfg.t_collapse), f(cfg.los_deg), f(cfg.n_steps),
+            f(w.w_speed), f(w.w_disconnect), f(w.w_offline), f(w.w_voltage), f(w.w_instability),
+            bool(cfg.allow_reconnect), f(cfg.control_interval), bool(self.has_inf), f(speed[0]), f(speed[1]),
+            f(speed[2]), bool(cfg.agent_death), bool(cfg.failure_shared))
         self.sims = OrderedDict()          # operating point key -> _SimEntry
         self.pools = {}                    # integration step -> _Pool (its Simulator)
         self._alloc()
@@ -726,11 +727,12 @@ class EpisodeCore:
                 sim = pool.sim
                 pool.ensure(bs)
                 stopped = (sim.status != ST_OK) & (sim.status != ST_PARKED)
-                kernels.post_step(bs, tr.vt, tr.omega, tr.pe, tr.qe, tr.delta, sim.j_speed, stopped, sim._cur,
-                                  pool.lab, pool.lab_inf, ms, self.connected, disc, live, self.j_prev, self.j_lca,
-                                  self.win, self.under, self.over, self.collapse_t, self.freq_t, self.angle,
-                                  self.sep_deg, self.steps, self.alive, *_ENVELOPE, self._par, reward, term, trunc,
-                                  outside, verdict, done)
+                kernels.post_step(bs, (tr.vt, tr.omega, tr.pe, tr.qe, tr.delta),
+                                  (sim.j_speed, stopped, sim._cur, pool.lab, pool.lab_inf),
+                                  (ms, self.connected, disc, live, self.j_prev, self.j_lca, self.win, self.under,
+                                   self.over, self.collapse_t, self.freq_t, self.angle, self.sep_deg, self.steps,
+                                   self.alive), _ENVELOPE, self._settings,
+                                  (reward, term, trunc, outside, verdict, done))
                 for e, ebs in members:
                     self._after_advance(e, ebs, tr)
                 if self.record_all:

@@ -12,6 +12,7 @@ Numba caches them by this file only, so every constant they use is defined here
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -23,6 +24,29 @@ OBS_CLIP = 10.0      # observations are clipped to [-OBS_CLIP, OBS_CLIP]
 V_RUNNING, V_STABLE, V_LOS, V_COLLAPSE, V_DIVERGED, V_ALL_OFF, V_FREQ = 0, 1, 2, 3, 4, 5, 6
 
 _jit = nb.njit(cache=True, error_model="numpy")
+
+
+class StepSettings(NamedTuple):
+    """The constants of :func:`post_step`, one set per environment configuration."""
+
+    period: float            # s, observation sample period
+    v_collapse: float        # pu, terminal voltage below which a collapse is timed
+    t_collapse: float        # s, how long it may last
+    los_deg: float           # deg, rotor-angle separation that is a loss of synchronism
+    n_steps: float           # control intervals to the horizon
+    w_speed: float           # reward weights (dgenv.envs.reward)
+    w_disconnect: float
+    w_offline: float
+    w_voltage: float
+    w_instability: float
+    allow_reconnect: bool
+    interval: float          # s, control interval
+    has_inf_any: bool        # the case has an infinite bus
+    speed_lo: float          # pu, frequency band of the episode's frequency check
+    speed_hi: float          # pu
+    t_freq: float            # s outside the band before the episode ends; 0 disables the check
+    agent_death: bool        # a tripped agent leaves the episode
+    failure_shared: bool     # a failure charges every live agent, not only those connected
 
 
 @_jit
@@ -52,29 +76,39 @@ def ride_through_sample(v, assessed, under, over, under_v, under_t, over_v, over
 
 
 @_jit
-def post_step(idx, vt, om, pe, qe, delta, jspeed, stopped, cur, lab_tab, inf_tab, machine_slots, conn, disc, live,
-              j_prev, j_lca, win, under, over, collapse_t, freq_t, angle, sep_deg, steps, alive,
-              under_v, under_t, over_v, over_t, par, reward, term, trunc, outside, verdict, done):
+def post_step(idx, records, engine, episode, envelope, settings, out):
     """One control interval's bookkeeping for the stepped slots ``idx`` (see ``core.step``).
+    Slot ``b`` is scenario ``b``. The arguments, grouped:
 
-    ``vt, om, pe, qe, delta``: the Simulator's records of the interval, ``(N, R, ng)``;
-    ``jspeed, cur``: its ``j_speed`` and pool state per scenario; ``stopped``: scenarios the
-    engine stopped (diverged);
-    ``lab_tab[cur[b]]`` / ``inf_tab[cur[b]]``: island label of each connected synchronous
-    machine (-1 otherwise) / whether machine g's bus island holds the infinite bus. Slot ``b``
-    is scenario ``b``. ``par``: period, v_collapse, t_collapse, los_deg, n_steps, w_speed,
-    w_disconnect, w_offline, w_voltage, w_instability, allow_reconnect, interval, has_inf_any,
-    speed_lo, speed_hi (pu), t_freq (s; 0 disables the frequency check), agent_death,
-    failure_shared (a failure charges every live agent, not only those connected in the interval).
-    State arrays are updated in place; outputs are written at row ``b``.
+    - ``records``: ``(vt, omega, pe, qe, delta)``, the Simulator's records of the interval,
+      ``(N, R, ng)``;
+    - ``engine``: ``(j_speed, stopped, cur, lab_tab, inf_tab)``: the Simulator's speed integral
+      and pool state per scenario, the scenarios it stopped (diverged), and per pool state the
+      island label of each connected synchronous machine (-1 otherwise) and whether machine
+      ``g``'s bus island holds the infinite bus;
+    - ``episode``: ``(machine_slots, connected, disconnecting, live, j_prev, j_lca, win, under,
+      over, collapse_t, freq_t, angle, sep_deg, steps, alive)``, the core's arrays (updated in
+      place);
+    - ``envelope``: ``(under_v, under_t, over_v, over_t)``, the ride-through envelope
+      (``dgenv.envs.reward``);
+    - ``settings``: a :class:`StepSettings`;
+    - ``out``: ``(reward, terminated, truncated, outside, verdict, done)``, written at row ``b``.
     """
-    period, v_collapse, t_collapse, los_deg = par[0], par[1], par[2], par[3]
-    n_steps = par[4]
-    w_speed, w_disconnect, w_offline, w_voltage, w_instability = par[5], par[6], par[7], par[8], par[9]
-    allow_reconnect, interval, has_inf_any = par[10] > 0, par[11], par[12] > 0
-    speed_lo, speed_hi, t_freq = par[13], par[14], par[15]
-    agent_death = par[16] > 0
-    failure_shared = par[17] > 0
+    vt, om, pe, qe, delta = records
+    jspeed, stopped, cur, lab_tab, inf_tab = engine
+    machine_slots, conn, disc, live, j_prev, j_lca, win, under, over = episode[:9]
+    collapse_t, freq_t, angle, sep_deg, steps, alive = episode[9:]
+    under_v, under_t, over_v, over_t = envelope
+    reward, term, trunc, outside, verdict, done = out
+    period, v_collapse, t_collapse = settings.period, settings.v_collapse, settings.t_collapse
+    los_deg = settings.los_deg
+    n_steps = settings.n_steps
+    w_speed, w_disconnect, w_offline = settings.w_speed, settings.w_disconnect, settings.w_offline
+    w_voltage, w_instability = settings.w_voltage, settings.w_instability
+    allow_reconnect, interval, has_inf_any = settings.allow_reconnect, settings.interval, settings.has_inf_any
+    speed_lo, speed_hi, t_freq = settings.speed_lo, settings.speed_hi, settings.t_freq
+    agent_death = settings.agent_death
+    failure_shared = settings.failure_shared
     R = vt.shape[1]
     A = machine_slots.shape[0]
     W = win.shape[3]
