@@ -139,7 +139,7 @@ def cmd_simulate(args) -> int:
     try:
         if args.load_scale != 1.0:
             case = scale_loads(case, args.load_scale)
-        sim = Simulator(case, dt=args.dt)
+        sim = Simulator(case, dt=args.dt, parallel=False)     # one scenario: no thread pool (nor its compile)
     except PowerFlowError as exc:
         scaled = f"--load-scale {args.load_scale:g}: " if args.load_scale != 1.0 else ""
         raise ValueError(f"{scaled}{exc}") from None
@@ -227,7 +227,11 @@ def cmd_case(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    if args.train:
+    if args.cold_start:
+        from .speed.cold_start import cold_start_bench
+
+        result = cold_start_bench(progress=not args.json)
+    elif args.train:
         from .speed.training import train_bench
 
         result = train_bench(args.task, args.train_steps, quick=args.quick)
@@ -413,6 +417,9 @@ def _run(argv) -> int:
                    help="the GPSO case instead: 50 particles x 50 generations, 18 PSS parameters on ieee37_3mt")
     p.add_argument("--train", action="store_true",
                    help="training speed: native batched PPO against SB3 + SuperSuit on --task, same network, same run")
+    p.add_argument("--cold-start", dest="cold_start", action="store_true",
+                   help="seconds to the first env step and to a 5 s simulate, child processes with an empty "
+                        "numba cache (cold) and then with its cache (warm)")
     p.add_argument("--task", default="ieee37_3mt_v0", help="task of --train (default: ieee37_3mt_v0)")
     p.add_argument("--train-steps", dest="train_steps", type=int, default=None,
                    help="agent-steps of each trainer for --train (default: 73,728; with --quick 24,576)")

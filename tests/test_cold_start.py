@@ -1,0 +1,20 @@
+"""``dgenv bench --cold-start``: its child-process records (measured warm here, with the cache
+this machine already has; the cold figures come from the benchmark itself)."""
+
+import numba
+
+import dgenv.sim.jit  # noqa: F401  (sets numba's cache directory)
+from dgenv.speed import cold_start
+
+
+def test_the_environment_record_is_cumulative_and_complete():
+    rec = cold_start._child_env("ieee37_2mt_v0", numba.config.CACHE_DIR)
+    keys = ("import_s", "make_s", "first_reset_s", "first_step_s", "process_s")
+    assert set(rec) == set(keys)
+    assert all(rec[a] <= rec[b] for a, b in zip(keys, keys[1:]))
+    assert rec["import_s"] > 0
+
+
+def test_the_simulate_record_runs_the_cli_to_its_verdict():
+    rec = cold_start._child_simulate("ieee37_3mt", numba.config.CACHE_DIR)
+    assert rec["exit"] in (0, 3) and rec["wall_s"] > 0
