@@ -10,18 +10,20 @@ terminal-voltage sample at the simulator's step in the observation; the LES/GES 
 
 Table 4.8's "agent lacks a stored controller" is the scenario's ``missing_controllers``: for
 that episode those DGs read the database without their own entries (:class:`DatabaseView`).
+The shipped database of each case is named by its profile (:data:`dgenv.cases.profiles.PROFILES`).
 """
 
 from __future__ import annotations
 
 from dgenv.baselines.controller_db import ControllerDB
+from dgenv.cases.profiles import PROFILES
 from dgenv.envs.observation import W_SCALE
 
 from .global_agent import GlobalControlAgent
 from .local_agent import DISCONNECTED, LCAConfig, LocalControlAgent
 
-SHIPPED_DB = {"ieee37_3mt": "controller_db_ieee37_3mt.json", "ieee37_2mt": "controller_db_ieee37_2mt.json",
-              "aens": "controller_db_aens.json"}
+#: case -> shipped controller database file (``dgenv/data``): the case profiles' ``controller_db``
+SHIPPED_DB = {case: p.controller_db for case, p in PROFILES.items() if p.controller_db}
 
 
 class DatabaseView:

@@ -29,6 +29,7 @@ import numpy as np
 
 from dgenv.baselines.classifier import evaluate, train_classifier
 from dgenv.baselines.classifier_data import FAULT_CODES, Dataset, generate_dataset
+from dgenv.cases.profiles import classifier_file
 
 VARIATIONS = dict(n_loads=3, n_variations=8)    # 24 windows per recorded disturbance and DG
 REPEAT = 10
@@ -138,7 +139,7 @@ class ClassifierTrainer:
             info = {"accuracy_before": None if before is None else before["accuracy"],
                     "accuracy_after": after["accuracy"], "classes": len(classes)}
             if self.models_dir is not None:
-                info["file"] = str(model.save(self.models_dir / f"classifier_{self.case}_{agent}_modern"))
+                info["file"] = str(model.save(self.models_dir / classifier_file(self.case, agent, "modern")))
             rec["agents"][agent] = info
         rec["action"] = f"retrained {', '.join(agents)} on {target[0]}-{target[1]} code {code}"
         self.history.append(rec)

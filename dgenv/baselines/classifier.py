@@ -47,6 +47,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from ..cases.profiles import classifier_file
 from ..sidecar import read_sidecar
 from .classifier_data import (
     FAULT_CODES,
@@ -325,10 +326,12 @@ def load_classifier(path) -> FaultClassifier:
 
 
 def shipped_path(case: str, gen: str, arch: str = "modern") -> Path:
-    """Where the shipped classifier of ``case``/``gen``/``arch`` lives (``dgenv/data``)."""
+    """Where the shipped classifier of ``case``/``gen``/``arch`` lives (``dgenv/data``; the
+    name: :func:`dgenv.cases.profiles.classifier_file`, the shipped ones: the case profile's
+    ``classifier_agents``)."""
     if arch not in ARCHS:
         raise ValueError(f"arch: must be one of {ARCHS}, got {arch!r}")
-    return DATA_DIR / f"classifier_{case}_{gen}_{arch}.pt"
+    return DATA_DIR / classifier_file(case, gen, arch)
 
 
 def load_shipped(case: str, gen: str, arch: str = "modern") -> FaultClassifier:
@@ -824,7 +827,7 @@ def build_reference(case: str, out_dir, *, quick: bool = False, seed: int = 0, m
     timings["table-4.7"] = round(time.perf_counter() - t1, 1)
     metrics, confusions, files = {}, {}, []
     for (arch, gen), model in sorted(trained.items(), key=lambda kv: (ARCHS.index(kv[0][0]), kv[0][1])):
-        path = model.save(models_dir / f"classifier_{case}_{gen}_{arch}")
+        path = model.save(models_dir / classifier_file(case, gen, arch))
         files += [path.name, path.with_suffix(".json").name]
         rec = {k: v for k, v in model.training_record.items() if k not in ("history", "dataset_settings",
                                                                           "input_range")}

@@ -32,7 +32,9 @@ batch), the fault duration (clearing time minus onset) and the fault resistance 
 system base, 1 MVA and 4.8 kV on the feeder: 1 pu = 23.04 ohm), on a grid (training) or drawn
 uniformly (held-out). :class:`Dataset` files are an ``.npz`` of plain arrays (read with
 ``allow_pickle=False``) plus a ``.json`` sidecar holding the generation settings and the
-schema version; both are written atomically.
+schema version; both are written atomically. Which rule gives a case its classes
+(:data:`FEEDER_CASES`, :data:`NETWORK_CASES`) is the case profile's ``classifier_classes``
+(:data:`dgenv.cases.profiles.PROFILES`).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from ..cases.profiles import PROFILES
 from ..sidecar import read_sidecar
 
 FORMAT = "dgenv-classifier-dataset"
@@ -55,8 +58,10 @@ WINDOW_S = 0.05              # section 3.5 D: "less than 50 msec"
 SAMPLE_S = WINDOW_S / WINDOW_SAMPLES   # 0.625 ms
 FAULT_CODES = (0, 1, 2, 3)   # PST codes (Appendix E): 3-phase-ground, line-ground, line-line-ground, line-line
 DEL_LINE = (13, 17, 20, 22, 23, 25, 26, 29, 30, 31, 32, 33, 35, 36)   # Appendix E, 1-based in Table B.1
-FEEDER_CASES = ("ieee37_2mt", "ieee37_3mt", "ieee37_mt_sofc")
-NETWORK_CASES = ("aens",)    # classes from the case's own network (fault_lines), not Table B.1
+# the case profiles' ``classifier_classes`` (dgenv.cases.profiles.PROFILES): the Table B.1 classes
+# of the feeder, or the classes from the case's own network (fault_lines)
+FEEDER_CASES = tuple(c for c, p in PROFILES.items() if p.classifier_classes == "table-b1")
+NETWORK_CASES = tuple(c for c, p in PROFILES.items() if p.classifier_classes == "network")
 WINDOW_METHODS = ("hold", "linear")   # see voltage_window; "linear" is what files without the field used
 ONSET_TOL = 1e-6                      # s: how close t_on must be to a record time
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..cases.profiles import PROFILES
 from . import core_v1_kernels as kernels_v1
 from .cost import (
     F_RIDE_THROUGH_HZ,
@@ -46,8 +47,9 @@ from .cost import (
     remaining_load_mws,
 )
 
-#: default kWh-equivalent per reward unit (a typical episode return of 1-10 in magnitude)
-REWARD_SCALE = {"ieee37_2mt": 0.05, "ieee37_3mt": 0.05, "ieee37_mt_sofc": 0.05, "aens": 0.2}
+#: default kWh-equivalent per reward unit (a typical episode return of 1-10 in magnitude), per
+#: case (``CaseProfile.reward_scale``, :data:`dgenv.cases.profiles.PROFILES`)
+REWARD_SCALE = {case: p.reward_scale for case, p in PROFILES.items()}
 TERMS = ("e_gen_kwh", "e_ns_kwh", "j_lca", "j_cost_kwh", "rt_trip_kwh")
 
 

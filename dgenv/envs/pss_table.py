@@ -1,8 +1,8 @@
 """The v1 stabiliser table: PSS off, the case's PSS and the GPSO designs of the shipped database.
 
-Where the case has a shipped controller database (``dgenv/data/controller_db_<case>.json``,
-:mod:`dgenv.baselines.controller_db`: one GPSO design per fault class, dissertation section
-4.4 and Appendix E), each agent's table is
+Where the case has a shipped controller database (``dgenv/data/controller_db_<case>.json``, named
+by the case's profile, :data:`dgenv.cases.profiles.PROFILES`; :mod:`dgenv.baselines.controller_db`:
+one GPSO design per fault class, dissertation section 4.4 and Appendix E), each agent's table is
 
 ====== ==============================================================================
 row    setting
@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cases.profiles import PROFILES
 from ..sim import layout as L
 from .settings import Setting, SettingsTable, _pss_row, agent_controllers, base_rows, default_settings
 
@@ -35,8 +36,11 @@ _DESIGN_FIELDS = ("KS", "T1", "T2", "T3", "T4")
 
 
 def database_path(case: str) -> Path:
-    """The shipped controller database of ``case`` (it may not exist)."""
-    return DATA_DIR / f"controller_db_{case.split('@')[0]}.json"
+    """The shipped controller database of ``case`` (it may not exist): the profile's
+    ``controller_db``, else ``controller_db_<case>.json``."""
+    name = case.split('@')[0]
+    db = PROFILES[name].controller_db if name in PROFILES else None
+    return DATA_DIR / (db or f"controller_db_{name}.json")
 
 
 def _designs(db, agent, base_row) -> list:

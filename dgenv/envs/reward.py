@@ -24,7 +24,8 @@ Reward of agent ``i`` for one control interval ``[t, t + T]`` (horizon ``H``)::
 ``J_LCA,i = integral (omega_i - 1)^2 dt`` is dissertation eq. 4.7 (pu^2 s), integrated by the
 engine at every step (``Simulator.j_speed``, trapezoidal). The default ``w_speed = 1e4`` reads
 it in percent^2 s, so that a cleared feeder fault gives terms of order 0.1-1 and the penalties
-below are comparable (the ship: ``w_speed 200``, :data:`CASE_W_SPEED`). Defaults: ``w_speed 1e4``,
+below are comparable (the ship: ``w_speed 200``, :data:`CASE_W_SPEED`, from the case profiles
+:data:`dgenv.cases.profiles.PROFILES`). Defaults: ``w_speed 1e4``,
 ``w_disconnect 1``, ``w_offline 1`` per second, ``w_voltage 10`` per second, ``w_instability 10``.
 
 **Disconnection against failure**: a disconnected DG's rotor is no longer part of
@@ -80,6 +81,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..cases.profiles import PROFILES
 from .options import DEFAULTS
 
 _UNDER = [(0.45, 0.16), (0.65, 0.32)] + [(round(v, 2), 3.0 + 8.7 * (round(v, 2) - 0.65))
@@ -104,12 +106,12 @@ class RewardWeights:
                 raise ValueError(f"{name}: must be a finite number >= 0, got {v!r}")
 
 
-CASE_W_SPEED = {"aens": 200.0}
-"""Per-case default ``w_speed`` where 1e4 misreads the case: the ship's generators (H = 0.1 s,
-no infinite bus) swing about 60 times more than the feeder's microturbines (fixed PSS on the
-``test`` sets: mean J_LCA per DG 5.6e-3 pu^2 s on ``aens`` against 9.5e-5 on ``ieee37_3mt``), so
-1e4 made the speed term of a ship episode about 55 per agent and dwarfed a failure's 10; 200
-puts it at about 1 per agent, as on the feeder."""
+CASE_W_SPEED = {case: p.w_speed for case, p in PROFILES.items() if p.w_speed is not None}
+"""Per-case default ``w_speed`` (``CaseProfile.w_speed``) where 1e4 misreads the case: the
+ship's generators (H = 0.1 s, no infinite bus) swing about 60 times more than the feeder's
+microturbines (fixed PSS on the ``test`` sets: mean J_LCA per DG 5.6e-3 pu^2 s on ``aens``
+against 9.5e-5 on ``ieee37_3mt``), so 1e4 made the speed term of a ship episode about 55 per
+agent and dwarfed a failure's 10; 200 puts it at about 1 per agent, as on the feeder."""
 
 
 def default_weights(case: str, **given) -> RewardWeights:

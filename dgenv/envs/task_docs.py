@@ -7,12 +7,15 @@ sections ``## Description``, ``## Action Space``, ``## Observation Space``, ``##
 accepts, its default resolved for the case); the space sizes are computed from :data:`TASKS`
 (agents, controller models, the v1 PSS table size ``K``) and the option defaults, and
 ``tests/test_env_options.py`` checks them against the environments built with default options.
+:data:`TASKS` is derived from the case profiles (:data:`dgenv.cases.profiles.PROFILES`), which
+hold each case's facts.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..cases.profiles import PROFILES
 from .defaults import CASE_BUS_TIE, ENVS, ENVS_V1, default_scenarios
 from .levers import FUEL_LEVELS, N_FUEL, N_VREF, VREF_OFFSETS
 from .options import DEFAULTS, OPTIONS
@@ -35,27 +38,9 @@ class TaskFacts:
     pss_v1: str
 
 
-_MT = "microturbine (ROWEN prime mover, LFPI load-following PI, SEXS exciter, IEEEST stabiliser)"
-TASKS = {
-    "ieee37_2mt": TaskFacts((("MT1", "IEEEST"), ("MT2", "IEEEST")), f"each agent a {_MT}", "section 4.4.1", 8,
-                            "PSS off, the case's PSS, 6 of the 17 distinct GPSO designs of each MT in "
-                            "`controller_db_ieee37_2mt.json`"),
-    "ieee37_3mt": TaskFacts((("MT1", "IEEEST"), ("MT2", "IEEEST"), ("MT3", "IEEEST")), f"each agent a {_MT}",
-                            "sections 4.2, 4.4.2 and 4.5", 5,
-                            "PSS off, the case's PSS, the 3 distinct GPSO designs of each MT in "
-                            "`controller_db_ieee37_3mt.json`"),
-    "ieee37_mt_sofc": TaskFacts((("MT1", "IEEEST"), ("FC1", "SOFC")),
-                                f"`MT1` a {_MT}, `FC1` a solid oxide fuel cell with its inverter (PI gains of "
-                                "its power conditioning unit)", "section 4.3", 5,
-                                "the v0 default table (no controller database for this case); for `FC1` its "
-                                "PI-gain table (a fuel cell has no PSS)"),
-    "aens": TaskFacts((("G_P", "IEEEST"), ("G_S", "IEEEST")),
-                      "each agent a gas-turbine generator (ROWEN with Rowen's droop governor RGOV, SEXS, IEEEST); "
-                      "the propulsion motors `IM_P`, `IM_S` are machines of the simulation, not agents",
-                      "chapter 5", 8,
-                      "PSS off, the case's PSS, 6 distinct GPSO designs of each generator in "
-                      "`controller_db_aens.json`"),
-}
+TASKS = {case: TaskFacts(p.agents, p.dgs, p.where, p.k_v1,
+                         p.pss_v1 + (f" in `{p.controller_db}`" if p.controller_db else ""))
+         for case, p in PROFILES.items()}
 
 
 def settings_count(case: str, version: int) -> int:

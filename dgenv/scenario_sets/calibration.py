@@ -5,7 +5,8 @@ file ``dgenv/scenario_sets/cct_<case>.csv`` written by :func:`write_cct_table` (
 ``python -m dgenv.scenario_sets --case CASE --cct``). Its rows:
 
 - ``code`` 0 (bolted three-phase fault), ``r`` = 0: the critical clearing time (CCT) of every
-  fault location and clearing mode at every operating point of :data:`OPERATING_POINTS`;
+  fault location and clearing mode at every operating point of :data:`OPERATING_POINTS` (the
+  case profiles' grids, :data:`dgenv.cases.profiles.PROFILES`);
 - ``code`` 1, 2, 3 (line-ground, line-line-ground, line-line, bolted) and ``code`` 0 through a
   fault resistance ``r`` of :data:`R_LEVELS` (pu, system base): the CCT at the nominal operating
   point only (at other points the samplers scale it, :meth:`CctTable.estimate`);
@@ -32,11 +33,11 @@ import io
 import math
 import os
 from functools import lru_cache
-from itertools import product
 
 import numpy as np
 
 from ..atomic import write_text_atomic
+from ..cases.profiles import NOMINAL, PROFILES
 from ..metrics import verdict
 from ..scenarios import system_for
 from ..sim.engine import Simulator
@@ -49,27 +50,16 @@ TOL = 2e-3           # s, bisection bracket
 POINTS = 8           # interior clearing times per bisection step (one batch)
 RECORD_S = 0.01      # s, record interval used by the verdict
 R_LEVELS = (0.005, 0.01, 0.02, 0.05)   # pu (system base), fault resistances of the table
-NOMINAL = (1.0, 1.0, 1.0)
 #: clearing time / CCT of the samplers' severity bands (checked here, see :func:`batched_cct`)
 BAND_RATIOS = {"stable": (0.4, 0.7), "near-critical": (0.8, 1.1), "beyond-critical": (1.2, 2.0)}
 ABSOLUTE_CLEARING = (0.05, 0.30)       # s, clearing range where the CCT is infinite or zero
 CHECK_RATIOS = (0.4, 0.5, 0.6, 0.7, 1.2, 1.35, 1.5, 1.65, 1.8, 2.0)
 CHECK_ABSOLUTE = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
 
-_FEEDER_GRID = tuple(product((0.8, 1.0, 1.2), (0.8, 1.0, 1.2), (1.0, 2.0, 3.0)))
-_FEEDER_GRID_95 = tuple(product((0.8, 1.0, 1.2), (0.8, 1.0, 1.05), (1.0, 2.0, 3.0)))
-#: ``(load_scale, dispatch_scale, substation_x_scale)`` of each case's operating points.
-#: ieee37_3mt: MTs at 78 % of their turbines, so dispatch 0.8-1.2 is feasible; ieee37_2mt and
-#: ieee37_mt_sofc run their MT at 95 % of its turbine: dispatch up to 1.05 (99.75 %, the PI's
-#: limit). AENS: no substation; the starboard generator is the PV (dispatch), the port one the
-#: slack, each turbine 59 kW: the points keep both at or below 55 kW (93 %).
-OPERATING_POINTS = {
-    "ieee37_3mt": _FEEDER_GRID,
-    "ieee37_2mt": _FEEDER_GRID_95,
-    "ieee37_mt_sofc": _FEEDER_GRID_95,
-    "aens": tuple((lo, d, 1.0) for lo, d in ((0.8, 0.9), (0.8, 1.0), (0.8, 1.1), (0.9, 0.9), (0.9, 1.0),
-                                             (0.9, 1.1), (1.0, 0.9), (1.0, 1.0), (1.0, 1.1), (1.1, 1.1))),
-}
+#: ``(load_scale, dispatch_scale, substation_x_scale)`` of each case's operating points: the
+#: case profiles' ``operating_points`` (:data:`dgenv.cases.profiles.PROFILES`, which also say
+#: why each grid reaches as far as it does)
+OPERATING_POINTS = {case: p.operating_points for case, p in PROFILES.items()}
 MODES = ("trip", "keep")
 COLUMNS = ("load_scale", "dispatch_scale", "substation_x_scale", "code", "r", "a", "b", "mode", "cct_s",
            "verdict_above")

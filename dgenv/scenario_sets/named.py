@@ -29,17 +29,20 @@ import csv
 import math
 import os
 
+from ..cases.profiles import named_set_case
 from ..scenarios import Scenario, fault, load_step
 from .calibration import NOMINAL, cct_table, package_dir
 from .sampling import dg_ids, expected_open_loop, severity_band
 
 T_ON = 0.1   # s, every fault of the dissertation starts at t = 0.1 s
 TABLE_CSV = "table_4_8_4_9.csv"
-SECTION_FAULTS = {
-    "section-4.4.1": ("ieee37_2mt", (((30, 31), 0.10), ((1, 2), 0.05), ((10, 11), 0.05)), (0.05, 0.10, 0.15, 0.20)),
-    "section-4.4.2": ("ieee37_3mt", (((1, 2), 0.10), ((4, 5), 0.10), ((8, 9), 0.10)), (0.10, 0.15, 0.20)),
-    "chapter-5": ("aens", (((1, 2), 0.10), ((3, 4), 0.10)), (0.02, 0.05, 0.10, 0.15, 0.20)),
-}
+#: name -> (case, ((line a-b, printed clearing duration s), ...), durations s); the case is the
+#: profile that ships the set (``CaseProfile.named_sets``, :func:`dgenv.cases.profiles.named_set_case`)
+SECTION_FAULTS = {name: (named_set_case(name), faults, durations) for name, faults, durations in (
+    ("section-4.4.1", (((30, 31), 0.10), ((1, 2), 0.05), ((10, 11), 0.05)), (0.05, 0.10, 0.15, 0.20)),
+    ("section-4.4.2", (((1, 2), 0.10), ((4, 5), 0.10), ((8, 9), 0.10)), (0.10, 0.15, 0.20)),
+    ("chapter-5", (((1, 2), 0.10), ((3, 4), 0.10)), (0.02, 0.05, 0.10, 0.15, 0.20)),
+)}
 
 
 def _tags_meta(case, a, b, mode, duration):
@@ -63,8 +66,9 @@ def read_table_4_8(path=None) -> list:
     return rows
 
 
-def table_4_8(mode: str = "keep", load_change: str = "step", case: str = "ieee37_3mt") -> tuple:
-    """The 14 scenarios A-N of Table 4.8 (see the module docstring).
+def table_4_8(mode: str = "keep", load_change: str = "step", case: str | None = None) -> tuple:
+    """The 14 scenarios A-N of Table 4.8 (see the module docstring), on ``case`` (default: the
+    case that ships the set, ``ieee37_3mt``).
 
     ``load_change="step"`` (the frozen sets) steps every load by the printed percentage at
     :data:`T_ON`; ``"operating-point"`` is the other reading: the pre-fault load level itself
@@ -74,8 +78,9 @@ def table_4_8(mode: str = "keep", load_change: str = "step", case: str = "ieee37
         raise ValueError(f"mode: must be 'keep' or 'trip', got {mode!r}")
     if load_change not in ("step", "operating-point"):
         raise ValueError(f"load_change: must be 'step' or 'operating-point', got {load_change!r}")
-    dgs = dg_ids(case)
     name = "table-4.8" if mode == "keep" else "table-4.8-trip"
+    case = named_set_case(name) if case is None else case
+    dgs = dg_ids(case)
     out = []
     for row in read_table_4_8():
         pct = float(row["load_change_pct"])

@@ -16,7 +16,8 @@ orientation, so ``trip`` opens the same line.
 0.6 / 1.4, dispatch 0.6 (and 1.25 on ieee37_3mt, whose MTs run at 78 % of their turbines;
 the other feeders' MT cannot go above 1.05), substation impedance 4 x, one combined stress;
 the ship (no substation, both turbines within 59 kW) only below: load 0.6 / 0.7, dispatch
-0.6 / 0.8. :data:`IN_RANGE_POINTS`: the nominal point and two grid points.
+0.6 / 0.8. :data:`IN_RANGE_POINTS`: the nominal point and two grid points. Both are read from
+the case profiles (:data:`dgenv.cases.profiles.PROFILES`).
 
 **Calibration.** ``cct_<case>__ood.csv`` (:func:`compute_ood_cct_table`, command
 ``python -m dgenv.scenario_sets --case CASE --cct-ood``): the same bisection and monotonicity
@@ -41,10 +42,10 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..cases.profiles import PROFILES
 from ..scenarios import system_for
 from .calibration import (
     MODES,
-    NOMINAL,
     OPERATING_POINTS,
     R_LEVELS,
     batched_cct,
@@ -72,22 +73,12 @@ CODES = (0, 1, 2, 3)              # faults only
 MAX_REPEATS = 50                  # redraws of a slot whose physical content is already in the set
 GROUPS = ("ood-point", "in-range-point")
 
-_FEEDER_OOD = ((0.6, 1.0, 1.0), (1.4, 1.0, 1.0), (1.0, 0.6, 1.0), (1.0, 1.0, 4.0), (1.4, 1.05, 4.0))
 #: ``(load_scale, dispatch_scale, substation_x_scale)`` outside the calibrated grid of each case
-OOD_POINTS = {
-    "ieee37_3mt": ((0.6, 1.0, 1.0), (1.4, 1.0, 1.0), (1.0, 0.6, 1.0), (1.0, 1.25, 1.0), (1.0, 1.0, 4.0),
-                   (1.4, 1.2, 4.0)),
-    "ieee37_2mt": _FEEDER_OOD,
-    "ieee37_mt_sofc": _FEEDER_OOD,
-    "aens": ((0.6, 0.6, 1.0), (0.7, 0.8, 1.0), (0.6, 1.0, 1.0)),
-}
+#: (the case profiles' ``ood_points``, :data:`dgenv.cases.profiles.PROFILES`)
+OOD_POINTS = {case: p.ood_points for case, p in PROFILES.items() if p.ood_points}
 #: grid points of :data:`~dgenv.scenario_sets.calibration.OPERATING_POINTS` used by test-ood
-IN_RANGE_POINTS = {
-    "ieee37_3mt": (NOMINAL, (0.8, 0.8, 2.0), (1.2, 1.2, 3.0)),
-    "ieee37_2mt": (NOMINAL, (0.8, 0.8, 2.0), (1.2, 1.05, 3.0)),
-    "ieee37_mt_sofc": (NOMINAL, (0.8, 0.8, 2.0), (1.2, 1.05, 3.0)),
-    "aens": (NOMINAL, (0.8, 0.9, 1.0), (1.1, 1.1, 1.0)),
-}
+#: (the profiles' ``ood_in_range_points``)
+IN_RANGE_POINTS = {case: p.ood_in_range_points for case, p in PROFILES.items() if p.ood_in_range_points}
 
 RULE = (
     "Out-of-distribution test set. Fault locations: the far end b of every fault location a-b whose b is "

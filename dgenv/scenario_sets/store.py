@@ -7,7 +7,8 @@ A set file ``dgenv/scenario_sets/<case>__<name>.json`` holds one JSON object::
      "proportions": {"target": {...} or null, "measured": {...}}, "scenarios": [<Scenario.to_dict()>, ...]}
 
 with one scenario per line. :func:`load_set_file` checks every field and raises ValueError
-naming the file and the bad field.
+naming the file and the bad field. Which cases ship which sets (:data:`CASES`,
+:data:`SET_CASES`) is read from the case profiles (:data:`dgenv.cases.profiles.PROFILES`).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..atomic import write_text_atomic
+from ..cases.profiles import cases_where, named_set_case
 from ..scenarios import Scenario
 from .calibration import NOMINAL, package_dir
 
@@ -29,13 +31,14 @@ SCHEMA_VERSION = 1
 #: version of the frozen sets' content; bump it whenever the shipped files change meaning
 SETS_VERSION = 1
 SPLITS = ("train", "val", "test")
-CASES = ("ieee37_2mt", "ieee37_3mt", "ieee37_mt_sofc", "aens")
+#: the cases with frozen sets: those whose profile has ``scenario_sets`` (:data:`dgenv.cases.profiles.PROFILES`)
+CASES = cases_where("scenario_sets")
+#: the dissertation's own sets, in the order of :data:`SET_NAMES`; the case that ships each is
+#: the profile that names it (``CaseProfile.named_sets``)
+NAMED_SETS = ("table-4.8", "table-4.8-trip", "section-4.4.1", "section-4.4.2", "chapter-5")
 #: set name -> cases that ship it
-SET_CASES = {
-    "train": CASES, "val": CASES, "test": CASES, "test-ood": CASES,
-    "table-4.8": ("ieee37_3mt",), "table-4.8-trip": ("ieee37_3mt",),
-    "section-4.4.1": ("ieee37_2mt",), "section-4.4.2": ("ieee37_3mt",), "chapter-5": ("aens",),
-}
+SET_CASES = {**{name: CASES for name in SPLITS + ("test-ood",)},
+             **{name: (named_set_case(name),) for name in NAMED_SETS}}
 SET_NAMES = tuple(SET_CASES)
 FIELDS = ("format", "schema_version", "sets_version", "case", "name", "generated_by", "rule", "proportions",
           "scenarios")

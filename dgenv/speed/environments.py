@@ -27,6 +27,9 @@ half the draws on the ship, against one in seven for v0's ``Discrete(7)``), so t
 figures also measure episode turnover; ``["v1"]["batched_keep"]`` measures both versions with
 every agent keeping everything (the same episodes, no trips) and ``batched_keep_ratio`` compares
 the per-step cost of the two interfaces alone.
+
+The cases measured (:data:`CASES`) are those whose profile has ``speed_bench``
+(:data:`dgenv.cases.profiles.PROFILES`).
 """
 
 from __future__ import annotations
@@ -35,8 +38,11 @@ import time
 
 import numpy as np
 
+from ..cases.profiles import cases_where
+
 TARGET_SINGLE, TARGET_BATCHED = 2000.0, 30000.0
-CASES = ("ieee37_2mt", "ieee37_3mt", "ieee37_mt_sofc", "aens")
+#: the cases measured: those whose profile has ``speed_bench`` (:data:`dgenv.cases.profiles.PROFILES`)
+CASES = cases_where("speed_bench")
 
 
 def _legal(mask, u) -> int:

@@ -11,7 +11,9 @@ and ``ratio_single`` (ANDES default step / dgenv); batched throughput (scenario-
 wall second) for B = 1, 64, 1024 with clearing times spread over 50-150 ms, and
 ``ratio_batched`` (dgenv B = 1024 throughput / ANDES default-step throughput). Accuracy: the
 largest rotor-angle and speed error of each run against a fine-step reference (dgenv RK4 at
-0.25 ms, itself validated against ANDES in tests/test_validation_andes.py).
+0.25 ms, itself validated against ANDES in tests/test_validation_andes.py). The per-case
+speeds (``_case_speeds``) fault the line of each case profile's ``sim_bench_line``
+(:data:`dgenv.cases.profiles.PROFILES`).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import time
 import numpy as np
 
 from ..cases import load_case
+from ..cases.profiles import PROFILES, cases_where
 from ..sim.engine import Simulator
 from ..sim.events import line_fault
 from .common import Stages, machine
@@ -54,8 +57,9 @@ def _errors(t, delta, omega, ref):
 
 def _case_speeds(repeat: int) -> dict:
     """Single-scenario wall time per simulated second of the full cases (with their prime
-    movers and controllers) on a 50 ms fault each, and the ratio to ``ieee37_3mt``."""
-    faults = {"ieee37_3mt": (4, 5), "ieee37_mt_sofc": (4, 5), "aens": (3, 4)}
+    movers and controllers) on a 50 ms fault each (at the line of the case profile's
+    ``sim_bench_line``), and the ratio to ``ieee37_3mt``."""
+    faults = {c: PROFILES[c].sim_bench_line for c in cases_where("sim_bench_line")}
     out = {}
     for name, (a, b) in faults.items():
         case = load_case(name)
