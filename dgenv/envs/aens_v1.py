@@ -1,7 +1,6 @@
 """The v1 task of case ``aens`` (its documentation: :data:`__doc__`, built by
-:func:`dgenv.envs.v1.task_module` from the options table and the case's facts in
-:data:`dgenv.envs.task_docs.TASKS`)."""
+:func:`dgenv.envs.task_modules.task_module` from the options table and the case's profile)."""
 
-from .v1 import task_module
+from .task_modules import task_module
 
-globals().update(task_module("aens", "AENSEnvV1"))
+globals().update(task_module("aens", "AENSEnvV1", 1))

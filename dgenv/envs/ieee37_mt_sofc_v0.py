@@ -1,33 +1,6 @@
-from .defaults import ENVS
-from .dg_parallel import DGParallelEnv, make_aec
-from .task_docs import task_doc
+"""The v0 task of case ``ieee37_mt_sofc`` (its documentation: :data:`__doc__`, built by
+:func:`dgenv.envs.task_modules.task_module` from the options table and the case's profile)."""
 
-INFO = ENVS["ieee37_mt_sofc"]
-# the module's documentation, from the options table and the case's facts (dgenv.envs.task_docs)
-DOC = __doc__ = task_doc(INFO.case, 0)
+from .task_modules import task_module
 
-
-class IEEE37MTSOFCEnv(DGParallelEnv):
-    __doc__ = DOC
-    CASE = INFO.case
-    metadata = {**DGParallelEnv.metadata, "name": INFO.name}
-
-
-metadata = IEEE37MTSOFCEnv.metadata
-
-
-def parallel_env(**kwargs) -> IEEE37MTSOFCEnv:
-    return IEEE37MTSOFCEnv(**kwargs)
-
-
-parallel_env.__doc__ = f"The parallel environment of ``{INFO.name}`` (keyword options: ## Arguments).\n\n{DOC}"
-
-
-def raw_env(**kwargs):
-    """The AEC environment without wrappers (PettingZoo's parallel_to_aec of :func:`parallel_env`)."""
-    return make_aec(parallel_env(**kwargs), wrap=False)
-
-
-def env(**kwargs):
-    """The AEC environment: PettingZoo's parallel_to_aec of :func:`parallel_env`, order enforced."""
-    return make_aec(parallel_env(**kwargs))
+globals().update(task_module("ieee37_mt_sofc", "IEEE37MTSOFCEnv", 0))

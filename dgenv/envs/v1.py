@@ -5,7 +5,7 @@ Options: the v1 rows of :data:`dgenv.envs.options.OPTIONS`: v0's except the v0 r
 cost), plus ``reward_scale``; the v1 defaults that differ from v0 are
 :data:`~dgenv.envs.options.V1_DEFAULTS` (``isolate`` only on a case with a bus-tie in discrete
 mode with ``allow_disconnect=True``). Spaces, masks, levers and reward: ``docs/environments.md``
-("v1") and the task modules' docstrings (:func:`task_module`)."""
+("v1") and the task modules' docstrings (:func:`dgenv.envs.task_modules.task_module`)."""
 
 from __future__ import annotations
 
@@ -15,10 +15,9 @@ from gymnasium import spaces
 from .centralised import CentralisedEnv
 from .core_v1 import EpisodeCoreV1, is_finite_scale
 from .cost_reward import default_reward_scale
-from .defaults import CASE_BUS_TIE, ENVS_V1
-from .dg_parallel import DGParallelEnv, continuous_action, make_aec, make_config
+from .defaults import CASE_BUS_TIE
+from .dg_parallel import DGParallelEnv, continuous_action, make_config
 from .options import DEFAULTS, V0_ONLY, V1_DEFAULTS
-from .task_docs import task_doc
 from .vector import DGVectorEnv
 
 
@@ -161,31 +160,3 @@ class DGVectorEnvV1(DGVectorEnv):
 
     def _actions(self, actions) -> np.ndarray:
         return split_joint_v1(self.core, actions, n=self.num_envs, name="actions")
-
-
-def task_module(case: str, class_name: str) -> dict:
-    """The public names of a v1 task module (its docstring, env class, ``metadata``,
-    ``parallel_env``, ``raw_env``, ``env``) for ``case``; the docstring is
-    :func:`dgenv.envs.task_docs.task_doc` (the options table and the case's facts)."""
-    info = ENVS_V1[case]
-    doc = task_doc(case, 1)
-    cls = type(class_name, (DGParallelEnvV1,), {
-        "__doc__": doc,
-        "CASE": case, "metadata": {**DGParallelEnvV1.metadata, "name": info.name},
-        "__module__": f"{__package__}.{info.name}", "__qualname__": class_name})
-
-    def parallel_env(**kwargs):
-        return cls(**kwargs)
-
-    parallel_env.__doc__ = f"The parallel environment of ``{info.name}`` (keyword options: ## Arguments).\n\n{doc}"
-
-    def raw_env(**kwargs):
-        """The AEC environment without wrappers (PettingZoo's parallel_to_aec of :func:`parallel_env`)."""
-        return make_aec(parallel_env(**kwargs), wrap=False)
-
-    def env(**kwargs):
-        """The AEC environment: PettingZoo's parallel_to_aec of :func:`parallel_env`, order enforced."""
-        return make_aec(parallel_env(**kwargs))
-
-    return {"__doc__": doc, "INFO": info, class_name: cls, "metadata": cls.metadata,
-            "parallel_env": parallel_env, "raw_env": raw_env, "env": env}
