@@ -18,3 +18,17 @@ def test_the_environment_record_is_cumulative_and_complete():
 def test_the_simulate_record_runs_the_cli_to_its_verdict():
     rec = cold_start._child_simulate("ieee37_3mt", numba.config.CACHE_DIR)
     assert rec["exit"] in (0, 3) and rec["wall_s"] > 0
+
+
+def test_a_first_run_says_that_it_compiles(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    def stderr(cache):
+        return subprocess.run([sys.executable, "-c", "import dgenv.sim.jit"], capture_output=True, text=True,
+                              env={**os.environ, "NUMBA_CACHE_DIR": str(cache)}, check=True).stderr
+
+    assert "compiling the simulator's kernels" in stderr(tmp_path / "new")
+    (tmp_path / "old").mkdir()
+    assert stderr(tmp_path / "old") == ""

@@ -18,7 +18,9 @@ development machine, 2026-12-21, noisy).
 Numba's cache is keyed by the file of each compiled function only, not by the files of the
 functions it inlines: an edit to a device model would leave the engine's cached kernel stale.
 The cache therefore lives in a directory named after a hash of every simulator source file
-(``$NUMBA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/dgenv-numba/<hash>`` or ``~/.cache/...``).
+(``$NUMBA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/dgenv-numba/<hash>`` or ``~/.cache/...``);
+the environments' compiled bookkeeping is cached there too. When that directory does not exist
+yet, importing this module says on stderr that the kernels are being compiled.
 """
 
 import hashlib
@@ -40,6 +42,14 @@ def _cache_dir() -> str:
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     nb.config.CACHE_DIR = _cache_dir()
+
+# A first run of this source on this machine compiles every kernel it uses (half a minute on two
+# cores, ``dgenv bench --cold-start``); say so once, before the wait, on stderr.
+if not os.path.isdir(nb.config.CACHE_DIR):
+    import sys
+
+    print(f"dgenv: first run of this version here: compiling the simulator's kernels into "
+          f"{nb.config.CACHE_DIR} (about half a minute, once)", file=sys.stderr)
 
 
 def jit(fn=None, *, inline: str = "never", parallel: bool = False):
