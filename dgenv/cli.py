@@ -323,6 +323,7 @@ EXTERNAL_COMMANDS = {
     "headroom": ("headroom", "hindsight oracle per scenario: the best the action set can reach"),
     "tune-time-only": ("time_only", "tune the time-only reference schedule on the train set"),
     "study": ("study", "train and evaluate algorithms over seeds; rliable statistics, report and plots"),
+    "warmup": ("warmup", "compile every kernel into numba's cache once (two processes)"),
 }
 
 

@@ -26,4 +26,7 @@ if [ -n "$extra" ]; then
 else
   "$VENV/bin/python" -m pip install --quiet -e .
 fi
+if [ "$extra" != "rllib" ]; then
+  "$VENV/bin/python" -m dgenv warmup      # compile the kernels once (a few seconds when already cached)
+fi
 say "done: $VENV is ready"

@@ -32,3 +32,12 @@ def test_a_first_run_says_that_it_compiles(tmp_path):
     assert "compiling the simulator's kernels" in stderr(tmp_path / "new")
     (tmp_path / "old").mkdir()
     assert stderr(tmp_path / "old") == ""
+
+
+def test_warmup_compiles_in_two_processes_and_reports_each():
+    from dgenv.warmup import PARTS, warmup
+
+    res = warmup(progress=False)
+    assert set(res["parts"]) == set(PARTS) and all(t > 0 for t in res["parts"].values())
+    assert res["wall_s"] >= max(res["parts"].values()) - 0.1
+    assert res["cache"] == numba.config.CACHE_DIR

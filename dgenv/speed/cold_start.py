@@ -12,6 +12,9 @@ one wrote (warm: what every later run pays). Measured per child:
 - ``simulate``: the wall time of ``dgenv simulate CASE`` with :data:`SIMULATE` (a 5 s fault
   run of the CLI: the CSV written, the verdict printed), ``wall_s``.
 
+- ``warmup``: the wall time of ``dgenv warmup`` (``scripts/setup.sh`` runs it after installing)
+  from an empty cache, its two parts, and then the ``env`` record (``then_env``).
+
 The Python interpreter's own start and the imports count, as a user sees them. Goals: first
 step and a 5 s ``simulate`` under 10 s cold; warm no slower than before.
 """
@@ -77,7 +80,7 @@ def cold_start_bench(task: str = TASK, case: str = SIM_CASE, progress: bool = Tr
     from .common import Stages, machine
 
     info_for(task)                                  # a clear error for an unknown task, before minutes of work
-    stages = Stages(["env, cold", "env, warm", "simulate, cold", "simulate, warm"], "bench --cold-start",
+    stages = Stages(["env, cold", "env, warm", "simulate, cold", "simulate, warm", "warmup"], "bench --cold-start",
                     on=progress)
     out = {"what": "seconds to a first result, each in a child process; cold: empty numba cache",
            "task": task, "case": case, "machine": machine(),
@@ -92,6 +95,16 @@ def cold_start_bench(task: str = TASK, case: str = SIM_CASE, progress: bool = Tr
         cold = _child_simulate(case, cache)
         stages.next("simulate, warm")
         out["simulate"] = {"cold": cold, "warm": _child_simulate(case, cache)}
+    with tempfile.TemporaryDirectory(prefix="dgenv-cold-warmup-") as cache:
+        stages.next("warmup")
+        start = time.perf_counter()
+        p = subprocess.run([sys.executable, "-m", "dgenv", "warmup", "--json"], capture_output=True, text=True,
+                           env={**os.environ, "NUMBA_CACHE_DIR": cache})
+        if p.returncode != 0:
+            raise RuntimeError(f"bench --cold-start: dgenv warmup failed: {p.stderr.strip().splitlines()[-1:]}")
+        out["warmup"] = {"wall_s": round(time.perf_counter() - start, 2),
+                         "parts": json.loads(p.stdout.strip().splitlines()[-1])["parts"],
+                         "then_env": _child_env(task, cache)}
     stages.close()
     out["load_avg"].append(round(os.getloadavg()[0], 2))
     return out

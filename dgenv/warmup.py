@@ -1,0 +1,120 @@
+"""``dgenv warmup``: compile every kernel into numba's cache once, on both cores.
+
+A first run of a new version on a machine compiles the simulator's kernels and the environments'
+bookkeeping (``dgenv bench --cold-start`` measures the wait). ``dgenv warmup`` pays that once, up
+front: two child processes compile at the same time, each by running the code that needs the
+kernels on small problems: one the path of a first environment step (system initialisation, the
+serial kernel, then the environments' bookkeeping, v0 and v1, parallel and vector views), the
+other the thread-pool kernel (``Simulator(parallel=True)``, the default outside the
+environments). Both write to the cache every later process reads
+(``dgenv.sim.jit``), so a run after it starts warm. ``scripts/setup.sh`` runs it after
+installing; with a warm cache it takes a few seconds.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+PARTS = ("serial", "thread-pool")
+
+
+def compile_simulator() -> None:
+    """The simulator's kernels: a system of every shipped case initialised, a few steps of the
+    serial kernel with a fault and a trip, the derivatives at the initial point."""
+    from .cases import list_cases, load_case
+    from .sim.engine import Simulator
+    from .sim.events import Fault, GenSwitch
+
+    for name in list_cases():
+        sim = Simulator(load_case(name), batch=2, record="all", parallel=False)
+        net = sim.system.net
+        sim.add_events([Fault(net.bus_ids[1], 0.01, 0.03)], scenarios=[0])
+        sim.add_events([GenSwitch(sim.system.gen_ids[-1], 0.02)], scenarios=[1])
+        sim.advance(0.04)
+        sim.derivatives(0)
+
+
+def compile_environments() -> None:
+    """The environments' bookkeeping: a v0 and a v1 parallel env and vector env stepped for a few
+    intervals."""
+    from .envs import make_parallel
+    from .envs.v1 import DGVectorEnvV1
+    from .envs.vector import DGVectorEnv
+
+    for name in ("ieee37_3mt_v0", "ieee37_3mt_v1"):
+        env = make_parallel(name)
+        env.reset(seed=0)
+        for _ in range(3):
+            env.step({a: env.action_space(a).sample() for a in env.agents})
+    for cls in (DGVectorEnv, DGVectorEnvV1):
+        vec = cls("ieee37_3mt", num_envs=2)
+        vec.reset(seed=0)
+        for _ in range(3):
+            vec.step(vec.action_space.sample())
+
+
+def compile_thread_pool() -> None:
+    """The thread-pool kernel: two scenarios of a feeder case on numba's threads."""
+    from .cases import load_case
+    from .sim.engine import Simulator
+
+    sim = Simulator(load_case("ieee37_3mt"), batch=2, record="gens", parallel=True)
+    sim.advance(0.02)
+
+
+def run_part(part: str) -> None:
+    """Compile one part (:data:`PARTS`) in this process."""
+    if part == "serial":
+        compile_simulator()
+        compile_environments()
+    else:
+        compile_thread_pool()
+
+
+def warmup(progress: bool = True) -> dict:
+    """Compile both parts (:data:`PARTS`) in two child processes at once; ``{"wall_s", "parts":
+    {part: s}, "cache"}``.
+    ``RuntimeError`` with the child's last line when one fails."""
+    from .sim.jit import nb
+
+    if progress:
+        print(f"dgenv warmup: compiling the kernels into {nb.config.CACHE_DIR} (two processes; "
+              f"about half a minute from an empty cache, a few seconds when warm)", file=sys.stderr)
+    t0 = time.perf_counter()
+    procs = {part: (subprocess.Popen([sys.executable, "-c", f"import dgenv.warmup as w; w.run_part({part!r})"],
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True),
+                    time.perf_counter()) for part in PARTS}
+    out = {}
+    while len(out) < len(procs):
+        for part, (p, start) in procs.items():
+            if part not in out and p.poll() is not None:
+                out[part] = round(time.perf_counter() - start, 2)
+        time.sleep(0.05)
+    for part, (p, _) in procs.items():
+        err = p.stderr.read()
+        if p.returncode != 0:
+            last = (err or "").strip().splitlines()[-1:] or ["(no message)"]
+            raise RuntimeError(f"warmup: compiling the {part} failed: {last[0]}")
+    res = {"wall_s": round(time.perf_counter() - t0, 2), "parts": out, "cache": nb.config.CACHE_DIR}
+    if progress:
+        print(f"dgenv warmup: done in {res['wall_s']:.1f} s", file=sys.stderr)
+    return res
+
+
+def add_cli(sub) -> None:
+    """The ``dgenv warmup`` command."""
+    p = sub.add_parser("warmup", help="compile every kernel into numba's cache once (two processes)",
+                       description=__doc__.split("\n\n")[1])
+    p.add_argument("--json", action="store_true", help="print the timings as one JSON object")
+    p.set_defaults(func=_cmd)
+
+
+def _cmd(args) -> int:
+    import json
+
+    res = warmup(progress=not args.json)
+    if args.json:
+        print(json.dumps(res))
+    return 0
