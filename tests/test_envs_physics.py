@@ -395,3 +395,22 @@ def test_failure_shared_needs_agents_that_stay():
         ieee37_3mt_v0.parallel_env(agent_death=False, failure_shared="yes")
     assert ieee37_3mt_v0.parallel_env().core.cfg.failure_shared is False
     assert ieee37_3mt_v0.parallel_env(allow_reconnect=True, failure_shared=True).core.cfg.failure_shared
+
+
+def test_the_vector_env_uses_every_thread_by_default_with_the_same_results():
+    import numba
+
+    runs = []
+    for threads in (None, 1):
+        opts = {} if threads is None else {"num_threads": threads}
+        vec = DGVectorEnv("ieee37_3mt", num_envs=6, scenarios="train", **opts)
+        assert vec.cfg.num_threads == (numba.config.NUMBA_NUM_THREADS if threads is None else 1)
+        obs, info = vec.reset(seed=4)
+        rng = np.random.default_rng(0)
+        seq = [obs]
+        for _ in range(40):
+            mask = info["action_mask"].reshape(6, vec.core.A, -1)
+            obs, rew, term, trunc, info = vec.step((rng.random(mask.shape) * mask).argmax(-1))
+            seq += [obs, rew, term, trunc]
+        runs.append(seq)
+    assert all(np.array_equal(a, b) for a, b in zip(*runs))

@@ -174,7 +174,8 @@ OPTIONS = (
            default_text="`engine.choose_step`, reduced until it divides the sample period"),
     Option("num_threads", "int", 1, "",
            "1: the simulator kernel runs in the calling thread; more: numba's thread pool with that many "
-           "threads (at most `NUMBA_NUM_THREADS`)"),
+           "threads (at most `NUMBA_NUM_THREADS`), the same results",
+           default_text="1; the vector env: `NUMBA_NUM_THREADS` (every core)"),
     Option("w_speed", "float", 1e4, "1/(pu^2 s)",
            _W + "per unit of the speed integral `J_LCA` (dissertation eq. 4.7) while connected",
            versions=(0,), per_case="dgenv.envs.reward.CASE_W_SPEED"),

@@ -20,6 +20,15 @@ sequence is then that of ``CentralisedEnv.reset(seed=seed[i])`` followed by ``re
 whatever the other slots do. A ``None`` entry keeps slot ``i``'s own Generator (fresh entropy
 if it has none). ``reset()`` continues the Generator(s) in force.
 
+Threads: the scenarios of a step run on numba's thread pool, by default with every thread it has
+(``num_threads=NUMBA_NUM_THREADS``; ``num_threads=1`` runs them in the calling thread), with the
+same results either way. The single environments default to one thread (a trainer beside them
+needs the other core). The pool's waiting threads should sleep rather than spin
+(``OMP_WAIT_POLICY=PASSIVE``, which importing dgenv sets unless given): a script that imports
+torch before dgenv starts OpenMP with spinning threads, which on a machine whose other cores are
+busy makes two threads slower than one; set the variable before importing torch, or pass
+``num_threads=1``.
+
 ``max_episode_steps`` (as ``gym.make_vec(..., max_episode_steps=N)`` passes it): an episode is
 truncated after that many steps, as Gymnasium's ``TimeLimit`` would (``truncated`` True at the
 ``N``-th step even when ``terminated`` is too; the horizon, observations and rewards are
@@ -42,6 +51,7 @@ its final observations; after an autoreset: the new episode's first).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -79,6 +89,7 @@ class DGVectorEnv(VectorEnv):
         if render_mode is not None:
             raise ValueError("render_mode: the vector environment does not render; render a CentralisedEnv")
         self.num_envs = int(num_envs)
+        options.setdefault("num_threads", numba.config.NUMBA_NUM_THREADS)   # every core (same results)
         self.cfg, self.core = self._make_core(case, options)
         self.render_mode = None
         self.single_observation_space, self.single_action_space = self._joint_spaces()

@@ -43,6 +43,14 @@ def _cache_dir() -> str:
 if not os.environ.get("NUMBA_CACHE_DIR"):
     nb.config.CACHE_DIR = _cache_dir()
 
+# OpenMP threads that wait sleep instead of spinning, unless the user chose: with spinning, numba's
+# thread pool on a 2-core machine whose other core is busy ran a batch 2.6 times slower than one
+# thread; sleeping, it stays at least as fast as one thread and keeps most of the gain on a quiet
+# machine (vector env, N = 64, 2026-12-21: 78,600 env-steps/s with one thread, 115,000 spinning and
+# 105,000 sleeping with two; with the other core busy 77,100, 29,500 and 81,600). Read when the
+# OpenMP runtime starts, so it is set here, before any parallel kernel runs.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 # A first run of this source on this machine compiles every kernel it uses (half a minute on two
 # cores, ``dgenv bench --cold-start``); say so once, before the wait, on stderr.
 if not os.path.isdir(nb.config.CACHE_DIR):

@@ -6,11 +6,14 @@ actions for the parallel env; the vector env's ``action_space.sample()``, whose 
 are ignored as the environments document), episodes reset as they end:
 
 - ``single``: one PettingZoo parallel env, steps per second (one step = all agents act);
-- ``batched``: the vector env with ``num_envs = 64``, env-steps per second (``64`` per call),
-  measured after as many warm-up steps as it measures: the warm-up fills the simulators' caches
-  of reduced networks (one per network condition met: fault, line and breaker states), as a
-  training run of millions of steps has them; ``warmup_env_steps_per_s_cpu`` is the rate over
-  the warm-up itself (the cold start, which builds those networks).
+- ``batched``: the vector env with ``num_envs = 64`` on one thread (``num_threads=1``),
+  env-steps per second (``64`` per call), measured after as many warm-up steps as it measures:
+  the warm-up fills the simulators' caches of reduced networks (one per network condition met:
+  fault, line and breaker states), as a training run of millions of steps has them;
+  ``warmup_env_steps_per_s_cpu`` is the rate over the warm-up itself (the cold start, which
+  builds those networks);
+- ``batched_threads``: the same with every thread (``threads``, the vector env's default), and
+  ``speedup_wall``, its wall-time rate over the one-thread one (v0 tasks).
 
 Each figure is given against wall time and against the process's CPU time (``_cpu``): on a
 machine shared with other work the CPU-time figure is the single-core cost. ``kernel_share``
@@ -82,12 +85,12 @@ def _single(case: str, steps: int, seed: int, version: int = 0) -> dict:
             "dt_s": env.core.entry[0].sim.dt}
 
 
-def _batched(case: str, num_envs: int, steps: int, seed: int, version: int = 0, keep: bool = False) -> dict:
+def _batched(case: str, num_envs: int, steps: int, seed: int, version: int = 0, keep: bool = False,
+             threads: int = 1) -> dict:
     from ..envs.v1 import DGVectorEnvV1
     from ..envs.vector import DGVectorEnv
-    from ..sim import engine
 
-    vec = (DGVectorEnvV1 if version else DGVectorEnv)(case, num_envs=num_envs)
+    vec = (DGVectorEnvV1 if version else DGVectorEnv)(case, num_envs=num_envs, num_threads=threads)
     vec.reset(seed=seed)
     vec.action_space.seed(seed)
     acts = [np.zeros(vec.action_space.shape, dtype=vec.action_space.dtype)] if keep else \
@@ -98,7 +101,8 @@ def _batched(case: str, num_envs: int, steps: int, seed: int, version: int = 0, 
         vec.step(acts[k % len(acts)])
     cold = warm * num_envs / (time.process_time() - c0)
     kernel = [0.0]
-    inner = engine.run_serial
+    sims = list(vec.core.pools.values())
+    inner = sims[0].sim._run             # the kernel in use (serial or the thread pool's)
 
     def timed(*args):
         t = time.perf_counter()
@@ -106,7 +110,6 @@ def _batched(case: str, num_envs: int, steps: int, seed: int, version: int = 0, 
         kernel[0] += time.perf_counter() - t
 
     ended = 0
-    sims = list(vec.core.pools.values())
     for e in sims:
         e.sim._run = timed
     try:
@@ -132,19 +135,25 @@ def env_bench(json: bool = True, quick: bool = False, cases=CASES, num_envs: int
     after its v0 task; ``progress``: a bar of the cases on stderr. ``json`` is accepted for the
     CLI's symmetry; the result is always a plain dict of numbers and strings.
     """
+    import numba
+
     from .common import Stages, machine
 
+    threads = numba.config.NUMBA_NUM_THREADS
     single_steps, batched_steps = (300, 20) if quick else (3000, 150)
     out = {"what": "steps per second with random actions, 20 ms control interval, default scenarios",
            "machine": machine(), "simulator": "serial kernel (num_threads=1, the environments' default)",
            "targets": {"single_steps_per_s": TARGET_SINGLE, "batched_env_steps_per_s": TARGET_BATCHED},
-           "single": {}, "batched": {}}
+           "single": {}, "batched": {}, "batched_threads": {}, "threads": threads}
     new, keep = {"single": {}, "batched": {}}, {}
     stages = Stages(cases, "dgenv bench --env", progress)
     for case in cases:
         stages.next(case)
         out["single"][case] = _single(case, single_steps, seed)
         out["batched"][case] = _batched(case, num_envs, batched_steps, seed)
+        out["batched_threads"][case] = _batched(case, num_envs, batched_steps, seed, threads=threads)
+        out["batched_threads"][case]["speedup_wall"] = (out["batched_threads"][case]["env_steps_per_s"]
+                                                        / out["batched"][case]["env_steps_per_s"])
         if v1:
             new["single"][case] = _single(case, single_steps, seed, version=1)
             new["batched"][case] = _batched(case, num_envs, batched_steps, seed, version=1)
