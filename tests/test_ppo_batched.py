@@ -100,8 +100,8 @@ def test_outputs_and_columns(v0_mappo):
     assert all(int(r["episodes"]) == 2 for r in ev)
     side = json.loads((out / "policy.json").read_text())
     assert side["env"] == V0 and side["case"] == "ieee37_2mt" and side["version"] == 0 and side["algo"] == "mappo"
-    assert side["env_options"] == {"scenarios": "train", "agent_death": False, "action_mode": "discrete",
-                                   "allow_disconnect": False}
+    assert side["env_options"] == {"num_threads": 1, "scenarios": "train", "agent_death": False,
+                                   "action_mode": "discrete", "allow_disconnect": False}
     assert side["command"].startswith("python -m train.ppo_batched --env ieee37_2mt_v0")
     assert side["options"]["num_envs"] == 8 and side["hyperparameters"]["lr"] == 2.5e-4
     assert side["eval"]["final"]["agent_steps"] == 2048

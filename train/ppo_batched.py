@@ -166,7 +166,10 @@ def resolve(args) -> tuple:
         raise ValueError(f"truncation: must be 'bootstrap' or 'terminal', got {opts['truncation']!r}")
     if not isinstance(opts["anneal_lr"], bool):
         raise ValueError(f"anneal_lr: must be true or false, got {opts['anneal_lr']!r}")
-    env_options = shared_env_options(cfg.get("env_options", {}))
+    # one simulator thread unless the config says otherwise: beside torch in this process the
+    # thread pool gained nothing and cost about 15 % (73,728 agent-steps on ieee37_3mt_v0,
+    # 2026-12-21: 25,400 and 30,100 agent-steps/s with one thread, 21,600 and 25,600 with two)
+    env_options = {"num_threads": 1, **shared_env_options(cfg.get("env_options", {}))}
     if args.no_disconnect:
         env_options["allow_disconnect"] = False
     return opts, env_options
