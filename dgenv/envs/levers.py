@@ -87,38 +87,32 @@ class LeverSpec:
 
     @property
     def has_cap(self) -> bool:
-        """Whether a runback also lowers the fuel-demand ceiling (``LFPI.umax``)."""
-        return self.fuel_model == "LFPI"
-
-
-def _rowen_rate(gov) -> float:
-    lags = gov[L.G_RW_B] + gov[L.G_RW_TF] + gov[L.G_RW_ECR] + gov[L.G_RW_TCD]
-    return 1.0 / lags
-
-
-def _lfpi_floor(gov) -> float:
-    """Power (pu of Tn) of the ROWEN at fuel demand ``umin`` and rated speed, in steady state."""
-    a, c, kf = gov[L.G_RW_A], gov[L.G_RW_C], gov[L.G_RW_KF]
-    w2 = a * (gov[L.G_RW_K6] + gov[L.G_RW_K3] * gov[L.G_PI_UMIN]) / (c + a * kf)
-    return max(float(gov[L.G_RW_AF2] + gov[L.G_RW_BF2] * w2), 0.0)
+        """Whether a runback also lowers the model's fuel-demand ceiling (``PowerReference.ceiling``)."""
+        return models.spec(self.fuel_model).power_reference.ceiling
 
 
 def _fuel_lever(system, g):
-    """``(model, family, column, floor, rate)`` of the power reference of machine slot ``g``."""
-    mach, gov = system.mach[g], system.gov[g]
-    if mach[L.M_KIND] == L.MACH_SOFC:
-        sn = system.case.find("SOFC", system.gen_ids[g])["Sn"] / system.case.mva
-        return "SOFC", "mach", L.M_FC_PREF, SOFC_FLOOR * sn, 1.0 / (mach[L.M_FC_TE] + mach[L.M_FC_TF])
-    gtype = gov[L.G_TYPE]
-    if gtype == L.GOV_ROWEN and gov[L.G_PI_ON] > 0:
-        return "LFPI", "gov", L.G_PI_PREF, _lfpi_floor(gov), _rowen_rate(gov)
-    if gtype == L.GOV_ROWEN and gov[L.G_RG_ON] > 0:
-        return "RGOV", "gov", L.G_RW_FD0, max(float(gov[L.G_RG_FMIN]), 0.0), _rowen_rate(gov)
-    if gtype == L.GOV_GAST:
-        return ("GAST", "gov", L.G_GAST_PREF, float(gov[L.G_GAST_R] * gov[L.G_GAST_VMIN]),
-                1.0 / (gov[L.G_GAST_T1] + gov[L.G_GAST_T2]))
-    raise ValueError(f"machine {system.gen_ids[g]}: no governor with a power reference (LFPI, RGOV, GAST) "
-                     "and not a fuel cell, so no fuel lever")
+    """``(model, family, column, floor, rate)`` of the power reference of machine slot ``g``: the
+    reference of the model in the slot that declares one in use (``ModelSpec.power_reference``);
+    its floor, or :data:`SOFC_FLOOR` of the unit's rating where the model has no limit of its own;
+    its rate, the inverse of its power path's lags."""
+    arrays = {"mach": system.mach, "exc": system.exc, "pss": system.pss, "gov": system.gov}
+    for (name, idx), slot in system.slot_of.items():
+        ref = models.spec(name).power_reference if slot == g else None
+        if ref is None:
+            continue
+        family = models.spec(name).family
+        row = arrays[family][g]
+        if ref.active is not None and not ref.active(row):
+            continue
+        if ref.floor is not None:
+            floor = ref.floor(row)
+        else:
+            floor = SOFC_FLOOR * system.case.find(name, idx)["Sn"] / system.case.mva
+        return name, family, ref.column, floor, 1.0 / ref.lags(row)
+    holders = sorted(s.name for s in models.REGISTRY.values() if s.power_reference is not None)
+    raise ValueError(f"machine {system.gen_ids[g]}: no model with a power reference in use ({', '.join(holders)}), "
+                     "so no fuel lever")
 
 
 def _vref_lever(system, g):

@@ -87,6 +87,25 @@ class Andes:
 
 
 @dataclass(frozen=True)
+class PowerReference:
+    """The power reference a model holds in its family row (what the v1 environments' fuel lever
+    moves, ``dgenv.envs.levers``).
+
+    ``column``: its column in the row; ``lags``: ``row -> s``, the sum of the time constants of
+    the path from the reference to the electrical power; ``floor``: ``row -> value``, the lowest
+    reference the model can hold (the reference's unit), or None where the model has no limit of
+    its own; ``active``: ``row -> bool``, whether the row uses the reference (None: always);
+    ``ceiling``: a runback also lowers the model's fuel-demand ceiling.
+    """
+
+    column: int
+    lags: Callable
+    floor: Optional[Callable] = None
+    active: Optional[Callable] = None
+    ceiling: bool = False
+
+
+@dataclass(frozen=True)
 class ModelSpec:
     """Name, group, parameters and links of one device model, and its declarations for the
     simulator.
@@ -103,7 +122,8 @@ class ModelSpec:
     is told apart from the others of its family by a type code in the row's first column; the
     registry assigns ``code`` (1, 2, ... in registration order within the family, 0 meaning none)
     when it registers the model. ``andes``: the model's :class:`Andes` export (None: the ANDES
-    export does not know the model and drops its records with a warning).
+    export does not know the model and drops its records with a warning). ``power_reference``:
+    the :class:`PowerReference` the model holds, if any.
     """
 
     name: str
@@ -121,6 +141,7 @@ class ModelSpec:
     typed: bool = False
     code: int = field(default=0, compare=False)
     andes: Optional[Andes] = field(default=None, compare=False)
+    power_reference: Optional[PowerReference] = field(default=None, compare=False)
 
     def param(self, name: str) -> Param:
         for p in self.params:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .. import layout as L
 from ..jit import jit
-from .base import Andes, Link, ModelSpec, Param
+from .base import Andes, Link, ModelSpec, Param, PowerReference
 
 SPEC = ModelSpec(
     name="GAST",
@@ -46,6 +46,9 @@ SPEC = ModelSpec(
     andes=Andes("GAST", ('idx', 'u', 'name', 'syn', 'Tn', 'wref0', 'R', 'VMAX', 'VMIN', 'KT', 'AT', 'T1',
                          'T2', 'T3', 'Dt'),
                 group="TurbineGov", refs={"syn": "SynGen"}),
+    # the load reference; the valve's lower limit VMIN through the droop R; the lags T1, T2
+    power_reference=PowerReference(L.G_GAST_PREF, lags=lambda g: float(g[L.G_GAST_T1] + g[L.G_GAST_T2]),
+                                   floor=lambda g: float(g[L.G_GAST_R] * g[L.G_GAST_VMIN])),
 )
 
 

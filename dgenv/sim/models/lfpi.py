@@ -55,7 +55,8 @@ import numpy as np
 
 from .. import layout as L
 from ..jit import jit
-from .base import Andes, Link, ModelSpec, Param
+from .base import Andes, Link, ModelSpec, Param, PowerReference
+from .rowen import rowen_power_lags
 
 
 def _check_rows(p) -> Optional[str]:
@@ -91,7 +92,17 @@ SPEC = ModelSpec(
     states={L.X_GOV + 4: "xi"},
     check_rows=_check_rows,
     andes=Andes(None),                 # not in ANDES 2.0.0
+    # the power set point; the lowest: ROWEN's steady power at fuel demand umin; ROWEN's power lags
+    power_reference=PowerReference(L.G_PI_PREF, lags=rowen_power_lags, floor=lambda g: _umin_power(g),
+                                   active=lambda g: bool(g[L.G_PI_ON] > 0), ceiling=True),
 )
+
+
+def _umin_power(gov) -> float:
+    """Power (pu of Tn) of the ROWEN at fuel demand ``umin`` and rated speed, in steady state."""
+    a, c, kf = gov[L.G_RW_A], gov[L.G_RW_C], gov[L.G_RW_KF]
+    w2 = a * (gov[L.G_RW_K6] + gov[L.G_RW_K3] * gov[L.G_PI_UMIN]) / (c + a * kf)
+    return max(float(gov[L.G_RW_AF2] + gov[L.G_RW_BF2] * w2), 0.0)
 
 
 def fill_row(row: np.ndarray, rec: dict) -> None:

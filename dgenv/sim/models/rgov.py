@@ -16,7 +16,8 @@ Used where the turbine must hold the frequency of an island, as the ship's gas t
 
 from .. import layout as L
 from ..jit import jit
-from .base import Link, ModelSpec, Param
+from .base import Link, ModelSpec, Param, PowerReference
+from .rowen import rowen_power_lags
 
 SPEC = ModelSpec(
     name="RGOV",
@@ -36,6 +37,10 @@ SPEC = ModelSpec(
     columns={"W": L.G_RG_W, "X": L.G_RG_X, "Y": L.G_RG_Y, "Z": L.G_RG_Z, "fmin": L.G_RG_FMIN, "fmax": L.G_RG_FMAX,
              "Fd0": L.G_RW_FD0},
     states={L.X_GOV + 4: "z"},
+    # the no-load fuel demand Fd0 (its output's reference); the lowest: fmin; ROWEN's power lags
+    power_reference=PowerReference(L.G_RW_FD0, lags=rowen_power_lags,
+                                   floor=lambda g: max(float(g[L.G_RG_FMIN]), 0.0),
+                                   active=lambda g: bool(g[L.G_RG_ON] > 0)),
 )
 
 

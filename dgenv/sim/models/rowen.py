@@ -99,3 +99,9 @@ def derivatives(x, dx, g, gp, omega, fd):
     dx[g, L.X_GOV + 3] = (cb - x[g, L.X_GOV + 3]) / gp[g, L.G_RW_TCD]
     tm = gp[g, L.G_RW_AF2] + gp[g, L.G_RW_BF2] * x[g, L.X_GOV + 3] + gp[g, L.G_RW_CF2] * (1.0 - omega)
     return tm * gp[g, L.G_KT]
+
+
+def rowen_power_lags(gov) -> float:
+    """s: the lags of ROWEN's power path (valve B, fuel system TF, combustion ECR, compressor
+    discharge TCD), summed: how fast a power reference of the turbine can be followed."""
+    return float(gov[L.G_RW_B] + gov[L.G_RW_TF] + gov[L.G_RW_ECR] + gov[L.G_RW_TCD])

@@ -43,7 +43,7 @@ import numpy as np
 
 from .. import layout as L
 from ..jit import jit
-from .base import Link, ModelSpec, Param
+from .base import Link, ModelSpec, Param, PowerReference
 
 F_KMOL = 96485e3        # C/kmol
 R_KMOL = 8314.0         # J/(kmol K)
@@ -90,6 +90,8 @@ SPEC = ModelSpec(
              "vref": L.M_FC_VREF},
     states={L.X_DELTA: "xi_p", L.FC_XIV: "xi_v", L.FC_PM: "pm", L.FC_VM: "vm", L.FC_I: "i_fc",
             L.FC_QH2: "q_h2", L.FC_PH2: "p_h2", L.FC_PO2: "p_o2", L.FC_PH2O: "p_h2o"},
+    # the real-power command; no lower limit of its own; the electrical and fuel-processor lags
+    power_reference=PowerReference(L.M_FC_PREF, lags=lambda m: float(m[L.M_FC_TE] + m[L.M_FC_TF])),
 )
 
 
