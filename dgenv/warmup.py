@@ -49,7 +49,7 @@ def compile_environments() -> None:
         for _ in range(3):
             env.step({a: env.action_space(a).sample() for a in env.agents})
     for cls in (DGVectorEnv, DGVectorEnvV1):
-        vec = cls("ieee37_3mt", num_envs=2)
+        vec = cls("ieee37_3mt", num_envs=2, num_threads=1)      # the thread pool is the other part's
         vec.reset(seed=0)
         for _ in range(3):
             vec.step(vec.action_space.sample())

@@ -49,28 +49,30 @@ print(json.dumps({{"import_s": t1 - t0, "make_s": t2 - t0, "first_reset_s": t3 -
 """
 
 
+def _child(args: list, cache: str, what: str, ok=(0,)):
+    """Run ``python args`` with numba cache ``cache``; ``(completed process, wall s)``.
+    ``RuntimeError`` naming ``what`` and the child's last line when its exit code is not in ``ok``."""
+    start = time.perf_counter()
+    p = subprocess.run([sys.executable, *args], capture_output=True, text=True,
+                       env={**os.environ, "NUMBA_CACHE_DIR": cache})
+    if p.returncode not in ok:
+        raise RuntimeError(f"bench --cold-start: {what} failed: {p.stderr.strip().splitlines()[-1:]}")
+    return p, time.perf_counter() - start
+
+
 def _child_env(task: str, cache: str) -> dict:
     """The ``env`` record of one child process with numba cache ``cache`` (module docstring)."""
-    start = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", _ENV_CHILD.format(task=task)], capture_output=True, text=True,
-                       env={**os.environ, "NUMBA_CACHE_DIR": cache})
-    if p.returncode != 0:
-        raise RuntimeError(f"bench --cold-start: the environment child failed: {p.stderr.strip().splitlines()[-1:]}")
+    p, wall = _child(["-c", _ENV_CHILD.format(task=task)], cache, "the environment child")
     out = json.loads(p.stdout.strip().splitlines()[-1])
-    out["process_s"] = time.perf_counter() - start
+    out["process_s"] = wall
     return {k: round(v, 2) for k, v in out.items()}
 
 
 def _child_simulate(case: str, cache: str) -> dict:
     """The ``simulate`` record: wall time of :data:`SIMULATE` on ``case`` with cache ``cache``."""
-    start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="dgenv-cold-out-") as tmp:
-        p = subprocess.run([sys.executable, "-m", "dgenv", "simulate", case, *SIMULATE, "--out",
-                            os.path.join(tmp, "run.csv")], capture_output=True, text=True,
-                           env={**os.environ, "NUMBA_CACHE_DIR": cache})
-    wall = time.perf_counter() - start
-    if p.returncode not in (0, 3):            # 3: the run ended unstable, still a result
-        raise RuntimeError(f"bench --cold-start: dgenv simulate failed: {p.stderr.strip().splitlines()[-1:]}")
+        p, wall = _child(["-m", "dgenv", "simulate", case, *SIMULATE, "--out", os.path.join(tmp, "run.csv")],
+                         cache, "dgenv simulate", ok=(0, 3))     # 3: the run ended unstable, still a result
     return {"wall_s": round(wall, 2), "exit": p.returncode}
 
 
@@ -97,12 +99,8 @@ def cold_start_bench(task: str = TASK, case: str = SIM_CASE, progress: bool = Tr
         out["simulate"] = {"cold": cold, "warm": _child_simulate(case, cache)}
     with tempfile.TemporaryDirectory(prefix="dgenv-cold-warmup-") as cache:
         stages.next("warmup")
-        start = time.perf_counter()
-        p = subprocess.run([sys.executable, "-m", "dgenv", "warmup", "--json"], capture_output=True, text=True,
-                           env={**os.environ, "NUMBA_CACHE_DIR": cache})
-        if p.returncode != 0:
-            raise RuntimeError(f"bench --cold-start: dgenv warmup failed: {p.stderr.strip().splitlines()[-1:]}")
-        out["warmup"] = {"wall_s": round(time.perf_counter() - start, 2),
+        p, wall = _child(["-m", "dgenv", "warmup", "--json"], cache, "dgenv warmup")
+        out["warmup"] = {"wall_s": round(wall, 2),
                          "parts": json.loads(p.stdout.strip().splitlines()[-1])["parts"],
                          "then_env": _child_env(task, cache)}
     stages.close()
