@@ -76,7 +76,7 @@ from .atomic import write_text_atomic
 from .sim import layout as L
 from .sim.jit import jit
 from .sim.kernel import _evaluate, zip_scratch
-from .sim.models import REGISTRY, by_group, exst1 as _exst1, gast as _gast, rowen as _rowen, sexs as _sexs
+from .sim.models import BLOCKS, REGISTRY, block_start, by_family, by_group, controlled_machines, module, slot_states
 
 __all__ = [
     "SmallSignalResult", "NotAtEquilibriumError", "linearise", "linearise_batch", "eigen_analysis",
@@ -94,13 +94,6 @@ FREQ_BAND = (0.1, 3.0)   # Hz, electromechanical band for the damping objective
 _MAX_ROWS = 40000        # perturbed states per compiled call
 _REC_COLS = 8            # columns of the kernel's per-machine record buffer ``out`` (it writes 3-4)
 
-# the owner of a slot's states, per model group (the labels come from ``ModelSpec.states``)
-_OWNER = {"synchronous": "mach", "fuel_cell": "mach", "motor": "mach", "exciter": "exc", "pss": "pss",
-          "governor": "gov", "controller": "ctrl"}
-_EXC_SEXS, _EXC_EXST1 = _sexs.SPEC.code, _exst1.SPEC.code
-_GOV_GAST, _GOV_ROWEN = _gast.SPEC.code, _rowen.SPEC.code
-_SOFC_PHYSICAL = (L.FC_I, L.FC_QH2, L.FC_PH2, L.FC_PO2, L.FC_PH2O)
-_SOFC_PCU = (L.X_DELTA, L.FC_XIV, L.FC_PM, L.FC_VM)
 
 
 class NotAtEquilibriumError(ValueError):
@@ -215,42 +208,31 @@ def _points(target, scenarios=None, without=()) -> _Points:
 # active states and names
 
 
+def _kernel(name: str):
+    mod = module(name)
+    return getattr(mod, "KERNEL", mod)
+
+
 def _mask_arrays(mp, ep, pp, gp, gon) -> np.ndarray:
-    """Active-state mask (B, ng, NSTATE) from batched parameter rows and connection flags (B, ng)."""
+    """Active-state mask (B, ng, NSTATE) from batched parameter rows and connection flags (B, ng):
+    the union of each model's ``active_states`` on the slots whose rows are of that model
+    (controllers only on the machines they drive)."""
     bsz, ng = mp.shape[:2]
     m = np.zeros((bsz, ng, L.NSTATE), dtype=bool)
+    rows = {"mach": mp, "exc": ep, "pss": pp, "gov": gp}
     kind = mp[:, :, L.M_KIND]
-    motor = kind == L.MACH_MOTOR3
-    fc = kind == L.MACH_SOFC
-    syn = ~motor & ~fc
-    for k in (L.X_OMEGA, L.X_E1Q, L.X_E1D):
-        m[:, :, k] |= motor
-    for k in _SOFC_PHYSICAL:
-        m[:, :, k] |= fc
-    for k in _SOFC_PCU:
-        m[:, :, k] |= fc & (gon > 0)
-    m[:, :, L.X_DELTA] |= syn
-    m[:, :, L.X_OMEGA] |= syn
-    rou = syn & (mp[:, :, L.M_ISROU] != 0.0)
-    for k in (L.X_E1Q, L.X_E1D, L.X_E2D, L.X_E2Q):
-        m[:, :, k] |= rou
-    et = ep[:, :, L.E_TYPE]
-    sexs_, st1 = syn & (et == _EXC_SEXS), syn & (et == _EXC_EXST1)
-    m[:, :, L.X_EXC] |= sexs_ | (st1 & (ep[:, :, L.E_ST1_TR] > 0.0))
-    m[:, :, L.X_EXC + 1] |= sexs_ | (st1 & (ep[:, :, L.E_ST1_TB] > 0.0))
-    m[:, :, L.X_EXC + 2] |= st1
-    m[:, :, L.X_EXC + 3] |= st1
-    pon = syn & (pp[:, :, L.P_ON] != 0.0)
-    m[:, :, L.X_PSS] |= pon & (pp[:, :, L.P_T2] > 0.0)
-    m[:, :, L.X_PSS + 1] |= pon & (pp[:, :, L.P_T4] > 0.0)
-    m[:, :, L.X_PSS + 2] |= pon
-    gt = gp[:, :, L.G_TYPE]
-    gast_, rw = syn & (gt == _GOV_GAST), syn & (gt == _GOV_ROWEN)
-    m[:, :, L.X_GOV] |= gast_ | rw
-    m[:, :, L.X_GOV + 1] |= gast_ | rw
-    m[:, :, L.X_GOV + 2] |= gast_ | (rw & (gp[:, :, L.G_RW_ECR] > 0.0))
-    m[:, :, L.X_GOV + 3] |= rw
-    m[:, :, L.X_GOV + 4] |= rw & ((gp[:, :, L.G_PI_ON] > 0.0) | (gp[:, :, L.G_RG_ON] > 0.0))
+    driven = np.isin(kind, [REGISTRY[n].code for n in controlled_machines()])
+    for family in BLOCKS:
+        row, k0 = rows[family], block_start(family)
+        for name in by_family(family):
+            spec, mod = REGISTRY[name], _kernel(name)
+            if not hasattr(mod, "active_states"):
+                continue
+            sel = np.ones((bsz, ng), dtype=bool) if family == "mach" else driven.copy()
+            if spec.typed:
+                sel &= row[:, :, L.TYPE_COLUMN[family]] == spec.code
+            for k, on in mod.active_states(row, mp, gon).items():
+                m[:, :, k0 + k] |= sel & on
     return m
 
 
@@ -272,33 +254,16 @@ def _point_mask(pts: _Points) -> np.ndarray:
     return _mask_arrays(pts.mp, pts.ep, pts.pp, pts.gp, gon)
 
 
-def _owners(system) -> list:
-    """Per machine slot: ``{family: (model, idx)}`` of the devices attached to it."""
-    own = [dict() for _ in range(system.ng)]
-    for (model, idx), g in system.slot_of.items():
-        fam = _OWNER.get(REGISTRY[model].group)
-        if fam is not None:
-            own[g][fam] = (model, idx)
-    return own
-
-
 def _names(system, mask2d: np.ndarray) -> list:
-    """``"<model> <idx> <state>"`` of each active state of one scenario (row-major slot order)."""
-    own = _owners(system)
+    """``"<model> <idx> <state>"`` of each active state of one scenario (row-major slot order);
+    the labels are the models' declared states (``models.slot_states``)."""
+    labels = {}
+    for (model, idx), g in system.slot_of.items():
+        for k, label in slot_states(model).items():
+            labels[(g, k)] = (model, idx, label)
     out = []
     for g, k in zip(*np.nonzero(mask2d)):
-        if k < L.X_EXC or system.mach[g, L.M_KIND] == L.MACH_SOFC:
-            fam = "mach"
-        elif k < L.X_PSS:
-            fam = "exc"
-        elif k < L.X_GOV:
-            fam = "pss"
-        elif k == L.X_GOV + 4:
-            fam = "ctrl"
-        else:
-            fam = "gov"
-        model, idx = own[g].get(fam, ("slot", g))
-        label = REGISTRY[model].states.get(int(k), L.STATE_NAMES[k]) if model in REGISTRY else L.STATE_NAMES[k]
+        model, idx, label = labels.get((int(g), int(k)), ("slot", g, L.STATE_NAMES[k]))
         out.append(f"{model} {idx} {label}")
     return out
 
@@ -326,13 +291,14 @@ def _is_sim(target) -> bool:
 
 
 def _scales(x: np.ndarray, mp: np.ndarray) -> np.ndarray:
-    """Per-state perturbation scale (B, ng, NSTATE): ``max(1, |x|)``, or ``|x|`` for the SOFC's
-    physical-unit states (A, kmol/s, atm)."""
+    """Per-state perturbation scale (B, ng, NSTATE): ``max(1, |x|)``, or ``|x|`` for the states a
+    machine model declares in physical units (``PHYSICAL_STATES``: the SOFC's A, kmol/s, atm)."""
     s = np.maximum(1.0, np.abs(x))
-    fc = mp[:, :, L.M_KIND] == L.MACH_SOFC
-    for k in _SOFC_PHYSICAL:
-        ax = np.abs(x[:, :, k])
-        s[:, :, k] = np.where(fc & (ax > 0.0), ax, s[:, :, k])
+    for name in by_family("mach"):
+        sel = mp[:, :, L.M_KIND] == REGISTRY[name].code
+        for k in getattr(module(name), "PHYSICAL_STATES", ()):
+            ax = np.abs(x[:, :, k])
+            s[:, :, k] = np.where(sel & (ax > 0.0), ax, s[:, :, k])
     return s
 
 

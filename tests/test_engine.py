@@ -257,7 +257,7 @@ def test_reactive_power_record_matches_the_power_flow(cases):
 
 
 def test_etd_weights_are_classical_rk4_at_zero_and_continuous():
-    from dgenv.sim.models.lfpi import etd_coefficients
+    from dgenv.sim.etd import etd_coefficients
 
     e, q, f1, f2, f3 = etd_coefficients(0.0, 0.01)
     assert (e, q) == (1.0, 0.005) and np.allclose([f1, f2, f3], 1 / 6, rtol=0, atol=1e-15)

@@ -545,7 +545,7 @@ class Simulator:
         """
         sys_ = self.system
         g = sys_.gen_slot.get(gen)
-        if g is None or sys_.mach[g, L.M_KIND] > L.MACH_GENROU:
+        if g is None or g >= sys_.n_sync:
             raise KeyError(f"unwind_rotor: {gen!r} is not a synchronous machine of case {sys_.case.name}")
         if self.record != "all":
             raise ValueError("unwind_rotor needs the bus voltage phasors: build the Simulator with record='all'")

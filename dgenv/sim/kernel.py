@@ -24,14 +24,12 @@ import numba as nb
 import numpy as np
 
 from . import layout as L
+from .dispatch import compiled as D
+from .etd import etd_coefficients
 from .jit import jit
-from .models import exst1, gast, genrou, ieeest, lfpi, motor3, rgov, rowen, sexs, sofc
 from .models.loads import zip_injection, zip_injection_jacobian
 
 ST_OK, ST_NONFINITE, ST_OVERSPEED, ST_GUIDED = 0, 1, 2, 3
-# type codes of the exciter and governor rows, as the model registry assigned them
-_EXC_SEXS, _EXC_EXST1 = sexs.SPEC.code, exst1.SPEC.code
-_GOV_GAST, _GOV_ROWEN = gast.SPEC.code, rowen.SPEC.code
 _EPS_T = 1e-9
 _NEWTON_STEP_TOL = 1e-5    # pu: a Newton update this small leaves an error ~ its square (< 1e-10)
 _SOLVE_TOL = 1e-10         # pu: accepted error of a chord solution (estimated from the contraction)
@@ -178,7 +176,7 @@ def work_arrays(batch: int, ng: int, nz: int) -> tuple:
     return (np.zeros((batch, ninj + ng), dtype=np.complex128),
             np.zeros((batch, ninj + ng + 2 * nz), dtype=np.complex128),
             np.zeros((batch, 2 * nz + 1, 4 * nz + 3)),
-            np.zeros((batch, 6, ng, L.NSTATE)),      # NSTATE >= 10: w[5] holds the ETD scratch
+            np.zeros((batch, 6, ng, max(L.NSTATE, 11))),      # w[5][:, :11] holds the ETD scratch
             np.zeros((batch, ng, 4)),
             np.zeros((batch, ng)))
 
@@ -229,13 +227,7 @@ def _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vm
     nz = zsi.shape[0]
     e0 = ng + nz                      # v[e0 + g]: EMF of machine g; iinj[e0 + g]: its frame rotation
     for g in range(ng):
-        kind = mp[g, L.M_KIND]
-        if kind == L.MACH_SOFC:
-            e, rot = sofc.internal_emf(x, g, mp)
-        elif kind == L.MACH_MOTOR3:
-            e, rot = motor3.internal_emf(x, g, mp)
-        else:
-            e, rot = genrou.internal_emf(x, g, mp)
+        e, rot = D.machine_emf(x, g, mp)
         v[e0 + g] = e
         iinj[e0 + g] = rot
         iinj[g] = e * complex(mp[g, L.M_YNR], mp[g, L.M_YNI]) if gon[g] > 0.0 else 0.0
@@ -268,77 +260,37 @@ def _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vm
         out[g, 1] = pe
         out[g, 2] = omega
         out[g, 3] = sg.imag
-        if not derivs:
-            continue
-        if mp[g, L.M_KIND] == L.MACH_MOTOR3:
-            motor3.derivatives(x, dx, g, mp, id_, iq)
-            for k in range(L.X_EXC, L.NSTATE):
-                dx[g, k] = 0.0
-            continue
-        if mp[g, L.M_KIND] == L.MACH_SOFC:
-            sofc.derivatives(x, dx, g, mp, pe, vt, gon[g] > 0.0)
-            continue
-        vs = ieeest.derivatives(x, dx, g, pp, omega, vt)
-        etype = ep[g, L.E_TYPE]
-        if etype == _EXC_SEXS:
-            vf = sexs.derivatives(x, dx, g, ep, vt, vs)
-        elif etype == _EXC_EXST1:
-            ifd = genrou.field_current(x, g, mp, id_)
-            vf = exst1.derivatives(x, dx, g, ep, vt, vs, ifd)
-        else:
-            vf = ep[g, L.E_VF0]
-            for k in range(4):
-                dx[g, L.X_EXC + k] = 0.0
-        gtype = gp[g, L.G_TYPE]
-        if gtype == _GOV_GAST:
-            tm = gast.derivatives(x, dx, g, gp, omega)
-        elif gtype == _GOV_ROWEN:
-            if gp[g, L.G_PI_ON] > 0.0:
-                if gon[g] > 0.0:
-                    fd, dxi = lfpi.output(x[g, L.X_GOV + 4], g, gp, pe)
-                else:
-                    fd, dxi = lfpi.islanded_output(x[g, L.X_GOV + 4], g, gp, omega)
-            elif gp[g, L.G_RG_ON] > 0.0:
-                fd, dxi = rgov.output(x[g, L.X_GOV + 4], gp, g, omega)
-            else:
-                fd, dxi = gp[g, L.G_RW_FD0], 0.0
-            tm = rowen.derivatives(x, dx, g, gp, omega, fd)
-            dx[g, L.X_GOV + 4] = dxi
-        else:
-            tm = gp[g, L.G_TM0]
-            for k in range(5):
-                dx[g, L.X_GOV + k] = 0.0
-        genrou.derivatives(x, dx, g, mp, id_, iq, te, vf, tm)
+        if derivs:
+            D.machine(x, dx, g, mp, ep, pp, gp, id_, iq, te, pe, vt, omega, gon[g] > 0.0)
 
 
 @jit
 def _clamp(x, ep, gp):
     for g in range(x.shape[0]):
-        if ep[g, L.E_TYPE] == _EXC_SEXS:
-            sexs.clamp(x, g, ep)
-        if gp[g, L.G_TYPE] == _GOV_GAST:
-            gast.clamp(x, g, gp)
+        D.clamp(x, g, ep, gp)
 
 
 @jit
 def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, nw, out):
     """One RK4 step of length ``h`` in place, ``w[0]`` already holding ``f(x)``.
 
-    ``w`` is (6, ng, NSTATE) scratch. Every LFPI integrator state takes the exponential
-    (Cox-Matthews ETDRK4) version of the same four stages with the anti-windup rate ``kw`` as
-    its linear part (:func:`dgenv.sim.models.lfpi.etd_coefficients`); all other states take
+    ``w`` is (6, ng, NSTATE) scratch. A state a model integrates exponentially (its decay rate
+    ``lam = D.exponential_rate(gp, g) >= 0``, e.g. the LFPI's integrator with its anti-windup
+    rate) takes the exponential (Cox-Matthews ETDRK4) version of the same four stages with
+    ``-lam`` as its linear part (:func:`dgenv.sim.etd.etd_coefficients`); all other states take
     classical RK4, to which ETDRK4 reduces where the linear part is zero.
     """
     k1, k2, k3, k4, xt, sc = w[0], w[1], w[2], w[3], w[4], w[5]
     ng, ns = x.shape
     hh = 0.5 * h
-    xi_k = L.X_GOV + 4
+    xi_k = D.EXPONENTIAL_STATE
     for g in range(ng):
         for k in range(ns):
             xt[g, k] = x[g, k] + hh * k1[g, k]
-        if gp[g, L.G_PI_ON] > 0.0:
-            lam = gp[g, L.G_PI_KW]
-            e1, q, f1, f2, f3 = lfpi.etd_coefficients(-lam * h, h)
+        lam = D.exponential_rate(gp, g)
+        sc[g, 10] = lam
+        if lam >= 0.0:
+            e1, q, f1, f2, f3 = etd_coefficients(-lam * h, h)
             sc[g, 0], sc[g, 1], sc[g, 2], sc[g, 3], sc[g, 4] = e1, q, f1, f2, f3
             sc[g, 5] = k1[g, xi_k] + lam * x[g, xi_k]                       # N(u)
             xt[g, xi_k] = math.sqrt(e1) * x[g, xi_k] + q * sc[g, 5]        # a
@@ -347,28 +299,29 @@ def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, n
     for g in range(ng):
         for k in range(ns):
             xt[g, k] = x[g, k] + hh * k2[g, k]
-        if gp[g, L.G_PI_ON] > 0.0:
-            sc[g, 7] = k2[g, xi_k] + gp[g, L.G_PI_KW] * sc[g, 6]            # N(a)
+        if sc[g, 10] >= 0.0:
+            sc[g, 7] = k2[g, xi_k] + sc[g, 10] * sc[g, 6]                   # N(a)
             xt[g, xi_k] = math.sqrt(sc[g, 0]) * x[g, xi_k] + sc[g, 1] * sc[g, 7]    # b
             sc[g, 8] = xt[g, xi_k]
     _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k3, iinj, v, nw, out)
     for g in range(ng):
         for k in range(ns):
             xt[g, k] = x[g, k] + h * k3[g, k]
-        if gp[g, L.G_PI_ON] > 0.0:
-            sc[g, 9] = k3[g, xi_k] + gp[g, L.G_PI_KW] * sc[g, 8]            # N(b)
+        if sc[g, 10] >= 0.0:
+            sc[g, 9] = k3[g, xi_k] + sc[g, 10] * sc[g, 8]                   # N(b)
             xt[g, xi_k] = math.sqrt(sc[g, 0]) * sc[g, 6] + sc[g, 1] * (2.0 * sc[g, 9] - sc[g, 5])   # c
     _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k4, iinj, v, nw, out)
     h6 = h / 6.0
     for g in range(ng):
         xi_new = 0.0
-        if gp[g, L.G_PI_ON] > 0.0:
-            nc = k4[g, xi_k] + gp[g, L.G_PI_KW] * xt[g, xi_k]                # N(c)
+        exponential = sc[g, 10] >= 0.0
+        if exponential:
+            nc = k4[g, xi_k] + sc[g, 10] * xt[g, xi_k]                       # N(c)
             xi_new = sc[g, 0] * x[g, xi_k] + h * (sc[g, 2] * sc[g, 5] + 2.0 * sc[g, 3] * (sc[g, 7] + sc[g, 9])
                                                    + sc[g, 4] * nc)
         for k in range(ns):
             x[g, k] += h6 * (k1[g, k] + 2.0 * k2[g, k] + 2.0 * k3[g, k] + k4[g, k])
-        if gp[g, L.G_PI_ON] > 0.0:
+        if exponential:
             x[g, xi_k] = xi_new
     _clamp(x, ep, gp)
 
@@ -379,7 +332,7 @@ def _status(x, mp, gon, omega_limit):
         for k in range(x.shape[1]):
             if not math.isfinite(x[g, k]):
                 return ST_NONFINITE
-        if mp[g, L.M_KIND] <= L.MACH_GENROU and gon[g] > 0.0 and abs(x[g, L.X_OMEGA] - 1.0) > omega_limit:
+        if D.speed_guarded(mp, g) and gon[g] > 0.0 and abs(x[g, L.X_OMEGA] - 1.0) > omega_limit:
             return ST_OVERSPEED
     return ST_OK
 

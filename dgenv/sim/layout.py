@@ -13,7 +13,7 @@ M_M, M_D, M_RA, M_XL, M_XD, M_XQ, M_XD1, M_XQ1, M_XD2 = 0, 1, 2, 3, 4, 5, 6, 7, 
 M_TD10, M_TQ10, M_TD20, M_TQ20, M_FN = 9, 10, 11, 12, 13
 M_GD1, M_GQ1, M_GD2, M_GQ2, M_ISROU = 14, 15, 16, 17, 18
 M_YNR, M_YNI = 19, 20                   # Norton admittance 1/(ra + j*xd2), derived
-M_KIND = 21                             # MACH_GENCLS, MACH_GENROU or MACH_MOTOR3
+M_KIND = 21                             # the machine model's type code (MACH_<model>)
 M_TLA, M_TLB, M_TLC = 22, 23, 24        # motor load torque a + b*slip + c*slip^2 (system base)
 # solid oxide fuel cell with its power conditioning unit (SOFC kind; models/sofc.py)
 M_FC_N0, M_FC_T, M_FC_E0, M_FC_R, M_FC_KR = 25, 26, 27, 28, 29
@@ -22,7 +22,6 @@ M_FC_TE, M_FC_TF, M_FC_UMAX, M_FC_UMIN, M_FC_UOPT = 37, 38, 39, 40, 41
 M_FC_KPP, M_FC_KIP, M_FC_KPV, M_FC_KIV, M_FC_TM, M_FC_MMIN, M_FC_MMAX = 42, 43, 44, 45, 46, 47, 48
 M_FC_KV, M_FC_PREF, M_FC_VREF, M_FC_PBASE = 49, 50, 51, 52
 N_MACH = 53
-MACH_GENCLS, MACH_GENROU, MACH_MOTOR3, MACH_SOFC = 0, 1, 2, 3
 # SOFC slot states: X_DELTA = power-PI integral (inverter angle, rad), X_OMEGA = 1 (fixed),
 # then modulation-PI integral, filtered P and V, stack current (A), hydrogen inflow (kmol/s),
 # partial pressures of H2, O2, H2O (atm).
@@ -58,34 +57,37 @@ N_GOV = 43
 GOV_NONE = 0                            # no governor: constant torque
 
 # ---- states per machine slot ----
+# The machine block's first states, common to every machine model; the block lengths, the
+# controller blocks' first states ``X_EXC``, ``X_PSS``, ``X_GOV``, the slot length ``NSTATE`` and
+# ``STATE_NAMES`` are sized from the model declarations (``models.slot_layout``) and read from
+# this module like the constants above.
 X_DELTA, X_OMEGA, X_E1Q, X_E1D, X_E2D, X_E2Q = 0, 1, 2, 3, 4, 5
-X_EXC = 6      # 4 exciter states
-X_PSS = 10     # 3 stabiliser states
-X_GOV = 13     # 5 governor states
-NSTATE = 18
 
-STATE_NAMES = (
-    "delta", "omega", "e1q", "e1d", "e2d", "e2q",
-    "exc0", "exc1", "exc2", "exc3",
-    "pss_ll1", "pss_ll2", "pss_wo",
-    "gov0", "gov1", "gov2", "gov3", "gov4",
-)
+# the column of each typed family's row that holds the model's type code
+TYPE_COLUMN = {"mach": M_KIND, "exc": E_TYPE, "gov": G_TYPE}
 
+
+_SLOT_NAMES = ("X_EXC", "X_PSS", "X_GOV", "NSTATE", "BLOCK_LENGTH", "STATE_NAMES")
 
 
 def __getattr__(name):
-    """Names read from the model declarations (``dgenv.sim.models``), for callers outside the
-    simulator: ``COLUMNS`` (model -> settable field -> column), ``FAMILY_OF`` (model ->
-    parameter array) and ``EXC_<MODEL>`` / ``GOV_<MODEL>`` (the type code the registry assigned
-    to an exciter or governor model)."""
-    from .models import REGISTRY
+    """Names read from the model declarations (``dgenv.sim.models``): the slot layout
+    (``X_EXC``, ``X_PSS``, ``X_GOV``, ``NSTATE``, ``BLOCK_LENGTH``, ``STATE_NAMES``, kept here
+    once computed), ``COLUMNS`` (model -> settable field -> column), ``FAMILY_OF`` (model ->
+    parameter array) and ``MACH_<MODEL>`` / ``EXC_<MODEL>`` / ``GOV_<MODEL>`` (the type code the
+    registry assigned to a machine, exciter or governor model; the model name in capitals)."""
+    from .models import REGISTRY, slot_layout
 
+    if name in _SLOT_NAMES:
+        globals().update(slot_layout())
+        return globals()[name]
     if name == "COLUMNS":
         return {s.name: dict(s.columns) for s in REGISTRY.values() if s.columns}
     if name == "FAMILY_OF":
         return {s.name: s.family for s in REGISTRY.values() if s.columns}
-    family = {"EXC_": "exc", "GOV_": "gov"}.get(name[:4])
-    spec = REGISTRY.get(name[4:]) if family else None
+    prefix, _, model = name.partition("_")
+    family = {"MACH": "mach", "EXC": "exc", "GOV": "gov"}.get(prefix)
+    spec = next((s for s in REGISTRY.values() if s.name.upper() == model), None) if family else None
     if spec is not None and spec.family == family and spec.typed:
         return spec.code
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

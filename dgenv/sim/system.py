@@ -25,13 +25,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import layout as L
-from .models import REGISTRY, by_group, module, motor3, sofc
+from .models import REGISTRY, by_family, by_group, module
 from .models.loads import load_weights
 from .network import Network
 from .powerflow import solve_power_flow
 from .sequence import fault_shunt, sequence_impedances
 
 _MACHINES = by_group("synchronous")
+# machine slots: the synchronous machines first, then the other machine models (fuel cells,
+# motors), each in registration order
+_SLOT_MODELS = _MACHINES + tuple(m for m in by_family("mach") if m not in _MACHINES)
 
 
 def _link_targets(model: str, link: str) -> tuple:
@@ -58,12 +61,10 @@ class DynamicSystem:
         self._topologies = {}          # line status -> (Ybus, bus component labels), see _topology
         self.pf = solve_power_flow(case, net)
         self.mva = case.mva
-        machines = [(m, r) for m in _MACHINES for r in case.records(m)]
-        if not machines:
+        machines = [(m, r) for m in _SLOT_MODELS for r in case.records(m)]
+        self.n_sync = sum(m in _MACHINES for m, _ in machines)
+        if not self.n_sync:
             raise ValueError(f"{case.name}: no synchronous machine in service: nothing to simulate")
-        self.n_sync = len(machines)
-        machines += [("SOFC", r) for r in case.records("SOFC")]
-        machines += [("Motor3", r) for r in case.records("Motor3")]
         self.gen_ids = [r["idx"] for _, r in machines]
         self.ng = ng = len(machines)
         self.gen_slot = {idx: g for g, idx in enumerate(self.gen_ids)}
@@ -77,33 +78,23 @@ class DynamicSystem:
         sn = {}
         self.pe0 = np.zeros(ng)
         self.seq_machine = []                    # (x2, x0, grounded) per slot, system base
-        self.motor_shunt = np.zeros(net.nb, dtype=complex)
+        self.motor_shunt = np.zeros(net.nb, dtype=complex)     # admittances the machines leave at their buses
+        self.replaced_loads = set()              # PQ loads a machine (a motor) takes over
         for g, (m, rec) in enumerate(machines):
             self.slot_of[(m, rec["idx"])] = g
-            if m == "Motor3":
-                self._init_motor(g, rec)
-                continue
-            if m == "SOFC":
-                self.mach[g] = sofc.machine_row(rec, case.mva)
-                s = self.pf.gen_s[rec["gen"]]
-                self.x0[g] = sofc.init_states(self.mach[g], rec, self.pf.v[self.gen_bus[g]], s)
-                self.pe0[g] = s.real
-                self.seq_machine.append((self.mach[g, L.M_XD2], self.mach[g, L.M_XD2], False))
-                continue
-            sn[rec["idx"]] = rec["Sn"]
-            mod = module(m)
-            self.mach[g] = mod.machine_row(rec, case.mva)
-            v = self.pf.v[self.gen_bus[g]]
-            s = self.pf.gen_s[rec["gen"]]
-            self.x0[g, :6], vf0, tm0 = mod.init_states(self.mach[g], v, s)
-            self.exc[g, L.E_VF0] = vf0
-            self.gov[g, L.G_TM0] = tm0
-            self.gov[g, L.G_KT] = 1.0
-            self.pe0[g] = s.real
-            x2 = rec["x2"] if rec["x2"] >= 0 else rec[mod.X2_DEFAULT]
-            x0 = rec["x0"] if rec["x0"] >= 0 else 0.5 * x2
-            zb = case.mva / rec["Sn"]
-            self.seq_machine.append((x2 * zb, x0 * zb, rec["grounded"] == 1))
+            init = module(m).init_slot(rec, self)
+            self.mach[g] = init.row
+            self.x0[g, :len(init.states)] = init.states
+            self.pe0[g] = init.pe0
+            self.seq_machine.append(init.seq)
+            self.motor_shunt[self.gen_bus[g]] += init.shunt
+            if init.replaces is not None:
+                self.replaced_loads.add(init.replaces)
+            if init.vf0 is not None:
+                sn[rec["idx"]] = init.sn
+                self.exc[g, L.E_VF0] = init.vf0
+                self.gov[g, L.G_TM0] = init.tm0
+                self.gov[g, L.G_KT] = 1.0
         self.vt0 = np.abs(self.pf.v[self.gen_bus])
         self.sync_slots = np.arange(self.n_sync)
         self._attach_controllers(case, sn)
@@ -121,7 +112,8 @@ class DynamicSystem:
                 self.exc[g] = mod.exciter_row(rec)
                 self.exc[g, L.E_VF0] = vf0
                 # xadifd0 = vf0: the field current of the unsaturated machine at rest
-                self.x0[g, L.X_EXC:L.X_EXC + 4] = mod.init_states(self.exc[g], vf0, vt0, vf0, rec["idx"])
+                xe = mod.init_states(self.exc[g], vf0, vt0, vf0, rec["idx"])
+                self.x0[g, L.X_EXC:L.X_EXC + len(xe)] = xe
         for m in by_group("pss"):
             for rec in case.records(m):
                 _, exc = case.model_of(rec["avr"], exciters)
@@ -137,7 +129,8 @@ class DynamicSystem:
                 tm0 = self.gov[g, L.G_TM0]
                 self.gov[g] = mod.governor_row(rec, tn / case.mva)
                 self.gov[g, L.G_TM0] = tm0
-                self.x0[g, L.X_GOV:L.X_GOV + 5] = mod.init_states(self.gov[g], tm0, rec["idx"])
+                xg = mod.init_states(self.gov[g], tm0, rec["idx"])
+                self.x0[g, L.X_GOV:L.X_GOV + len(xg)] = xg
         driven = {}                              # slot -> the controller driving its prime mover
         for m in by_group("controller"):
             mod = module(m)
@@ -149,22 +142,8 @@ class DynamicSystem:
                 driven[g] = m
                 self.slot_of[(m, rec["idx"])] = g
                 mod.fill_row(self.gov[g], rec)
-                self.x0[g, L.X_GOV + 4] = mod.init_state(self.gov[g], self.pe0[g], rec["idx"])
-
-    def _init_motor(self, g, rec):
-        """Motor ``rec`` in slot ``g``: it takes over the PQ load it names (see ``motor3.py``)."""
-        net = self.net
-        pq = self.case.find("PQ", rec["pq"])
-        if pq["bus"] != rec["bus"]:
-            raise ValueError(f"Motor3 {rec['idx']}: its load {rec['pq']!r} is at bus {pq['bus']}, not {rec['bus']}")
-        i = net.bus_index[rec["bus"]]
-        v = self.pf.v[i]
-        self.mach[g] = motor3.machine_row(rec, self.case.mva)
-        self.x0[g, :6], q_motor = motor3.init_states(self.mach[g], rec, v, pq["p0"], rec["idx"])
-        # the part of the load's reactive power the motor does not draw stays as an impedance
-        self.motor_shunt[i] += -1j * (pq["q0"] - q_motor) / abs(v) ** 2
-        self.pe0[g] = -pq["p0"]
-        self.seq_machine.append((self.mach[g, L.M_XD2], self.mach[g, L.M_XD2], False))
+                k, = mod.SPEC.states
+                self.x0[g, L.X_GOV + k] = mod.init_state(self.gov[g], self.pe0[g], rec["idx"])
 
     def _slot(self, machine_idx):
         for m in _MACHINES:
@@ -178,7 +157,7 @@ class DynamicSystem:
         y_load = self.motor_shunt.copy()
         s_i = np.zeros(net.nb, dtype=complex)
         s_p = np.zeros(net.nb, dtype=complex)
-        replaced = {r["pq"] for r in case.records("Motor3")}
+        replaced = self.replaced_loads
         for ld in case.records("PQ"):
             if ld["idx"] in replaced:
                 continue
@@ -218,16 +197,10 @@ class DynamicSystem:
         vt, pe = rec[2][0], rec[3][0]
         has_exc = self.exc[:, L.E_TYPE] != L.EXC_NONE
         self.exc[has_exc, L.E_VREF] += vt[has_exc] - self.vt0[has_exc]
-        has_pi = self.gov[:, L.G_PI_ON] > 0
-        self.gov[has_pi, L.G_PI_PREF] = pe[has_pi] / self.gov[has_pi, L.G_KT]
-        fc = self.mach[:, L.M_KIND] == L.MACH_SOFC
-        self.mach[fc, L.M_FC_PREF] = pe[fc]
-        self.mach[fc, L.M_FC_VREF] = vt[fc]
-        self.x0[fc, L.FC_PM] = pe[fc]
-        self.x0[fc, L.FC_VM] = vt[fc]
-        for g in np.flatnonzero(fc):
-            stack = sofc.steady_stack(self.mach[g], pe[g] * self.mach[g, L.M_FC_PBASE], self.gen_ids[g])
-            self.x0[g, [L.FC_I, L.FC_QH2, L.FC_PH2, L.FC_PO2, L.FC_PH2O]] = stack[:5]
+        for (m, _), g in sorted(self.slot_of.items(), key=lambda item: item[1]):
+            reconcile = getattr(module(m), "reconcile", None)
+            if reconcile is not None:
+                reconcile(self, g, vt[g], pe[g])
         self.vt0 = vt
         self.pe0 = pe
 

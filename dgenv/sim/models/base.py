@@ -106,6 +106,30 @@ class PowerReference:
 
 
 @dataclass(frozen=True)
+class MachineInit:
+    """What a machine model's ``init_slot(rec, system)`` returns for its slot (system base).
+
+    ``row``: its ``mach`` row; ``states``: the slot's first ``len(states)`` initial states;
+    ``pe0``: the electrical power it injects (pu, negative for a motor); ``seq``: ``(x2, x0,
+    grounded)``, its negative- and zero-sequence reactances and whether its neutral is grounded
+    (``dgenv.sim.sequence``); ``vf0``, ``tm0``: the field voltage and mechanical torque that hold
+    it at rest, for a machine that exciters and governors drive (None otherwise); ``sn``: its
+    rating (MVA), a governor's default turbine rating; ``shunt``: an admittance (pu) it leaves at
+    its bus; ``replaces``: the idx of the PQ load it takes over, if any.
+    """
+
+    row: object
+    states: object
+    pe0: float
+    seq: tuple
+    vf0: Optional[float] = None
+    tm0: Optional[float] = None
+    sn: Optional[float] = None
+    shunt: complex = 0j
+    replaces: Optional[str] = None
+
+
+@dataclass(frozen=True)
 class ModelSpec:
     """Name, group, parameters and links of one device model, and its declarations for the
     simulator.
@@ -113,13 +137,15 @@ class ModelSpec:
     ``family``: the batched parameter array holding the model's row (``"mach"``, ``"exc"``,
     ``"pss"`` or ``"gov"``; None for network and static devices). ``columns``: settable field
     name -> column of that row (what ``Simulator.set_param`` and ``get_param`` address).
-    ``states``: state index in the machine slot -> label (the names of the small-signal
-    analysis). ``lags``: the settable lag time constants (names in ``columns``, s) whose
-    decoupled mode ``-1/T`` bounds the step. ``time_constants``: ``row -> [(label, T), ...]``,
+    ``states``: state index within the family's block of the machine slot -> label (the names
+    of the small-signal analysis; the highest index sizes the block, ``models.slot_layout``).
+    ``lags``: the settable lag time constants (names in ``columns``, s) whose decoupled mode
+    ``-1/T`` bounds the step. ``time_constants``: ``row -> [(label, T), ...]``,
     further constants (s) derived from the row that bound the step (e.g. short-circuit
     constants). ``check_rows``: ``rows -> message or None``, what is wrong with rows (n, k) of
     the family array after ``set_param`` (None: nothing beyond finiteness). ``typed``: the model
-    is told apart from the others of its family by a type code in the row's first column; the
+    is told apart from the others of its family by a type code in the row's type column
+    (``layout.TYPE_COLUMN``); the
     registry assigns ``code`` (1, 2, ... in registration order within the family, 0 meaning none)
     when it registers the model. ``andes``: the model's :class:`Andes` export (None: the ANDES
     export does not know the model and drops its records with a warning). ``power_reference``:

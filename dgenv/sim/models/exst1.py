@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import layout as L
 from ..jit import jit
+from . import genrou
 from .base import Andes, Link, ModelSpec, Param
 
 SPEC = ModelSpec(
@@ -51,7 +52,7 @@ SPEC = ModelSpec(
     columns={"TR": L.E_ST1_TR, "VIMAX": L.E_ST1_VIMAX, "VIMIN": L.E_ST1_VIMIN, "TC": L.E_ST1_TC,
              "TB": L.E_ST1_TB, "KA": L.E_ST1_KA, "TA": L.E_ST1_TA, "VRMAX": L.E_ST1_VRMAX,
              "VRMIN": L.E_ST1_VRMIN, "KC": L.E_ST1_KC, "KF": L.E_ST1_KF, "TF": L.E_ST1_TF, "vref": L.E_VREF},
-    states={L.X_EXC: "vm", L.X_EXC + 1: "ll", L.X_EXC + 2: "vr", L.X_EXC + 3: "wf"},
+    states={0: "vm", 1: "ll", 2: "vr", 3: "wf"},
     lags=("TR", "TB", "TA", "TF"),
     andes=Andes("EXST1", ('idx', 'u', 'name', 'syn', 'TR', 'VIMAX', 'VIMIN', 'TC', 'TB', 'KA', 'TA',
                           'VRMAX', 'VRMIN', 'KC', 'KF', 'TF'),
@@ -100,8 +101,10 @@ def init_states(row: np.ndarray, vf0: float, vt0: float, xadifd0: float, name: s
 
 
 @jit(inline="always")
-def derivatives(x, dx, g, ep, vt, vs, xadifd):
-    """Exciter state derivatives; returns the field voltage ``vf``."""
+def derivatives(x, dx, g, ep, mp, vt, vs, id_):
+    """Exciter state derivatives; returns the field voltage ``vf`` (the rectifier's commutation
+    term ``KC`` reads the machine's field current from its d-axis current ``id_``)."""
+    xadifd = genrou.field_current(x, g, mp, id_)
     tr = ep[g, L.E_ST1_TR]
     if tr > 0.0:
         vm = x[g, L.X_EXC + 0]
@@ -124,3 +127,11 @@ def derivatives(x, dx, g, ep, vt, vs, xadifd):
         y = vi
     dx[g, L.X_EXC + 2] = (ep[g, L.E_ST1_KA] * y - x[g, L.X_EXC + 2]) / ep[g, L.E_ST1_TA]
     return vf
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps: the voltage transducer with TR > 0, the lead-lag with TB > 0
+    (``dgenv.smallsignal``): state index within the block -> boolean mask (B, ng) from the batched
+    family rows ``row``, machine rows ``mp`` and connection flags ``gon``."""
+    on = np.ones(row.shape[:2], dtype=bool)
+    return {0: row[:, :, L.E_ST1_TR] > 0.0, 1: row[:, :, L.E_ST1_TB] > 0.0, 2: on, 3: on}

@@ -41,7 +41,7 @@ SPEC = ModelSpec(
     columns={"R": L.G_GAST_R, "VMAX": L.G_GAST_VMAX, "VMIN": L.G_GAST_VMIN, "KT": L.G_GAST_KT,
              "AT": L.G_GAST_AT, "T1": L.G_GAST_T1, "T2": L.G_GAST_T2, "T3": L.G_GAST_T3, "Dt": L.G_GAST_DT,
              "pref": L.G_GAST_PREF},
-    states={L.X_GOV: "lag", L.X_GOV + 1: "lg2", L.X_GOV + 2: "lg3"},
+    states={0: "lag", 1: "lg2", 2: "lg3"},
     lags=("T1", "T2", "T3"),
     andes=Andes("GAST", ('idx', 'u', 'name', 'syn', 'Tn', 'wref0', 'R', 'VMAX', 'VMIN', 'KT', 'AT', 'T1',
                          'T2', 'T3', 'Dt'),
@@ -75,7 +75,7 @@ def init_states(row: np.ndarray, tm0_sys: float, name: str):
 
 
 @jit(inline="always")
-def derivatives(x, dx, g, gp, omega):
+def derivatives(x, dx, g, gp, omega, pe, online):
     """GAST state derivatives; returns the mechanical torque on the system base."""
     wd = omega - 1.0
     pd = (gp[g, L.G_GAST_PREF] - wd) / gp[g, L.G_GAST_R]
@@ -98,3 +98,10 @@ def clamp(x, g, gp):
         x[g, L.X_GOV + 0] = gp[g, L.G_GAST_VMAX]
     elif x[g, L.X_GOV + 0] < gp[g, L.G_GAST_VMIN]:
         x[g, L.X_GOV + 0] = gp[g, L.G_GAST_VMIN]
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps (``dgenv.smallsignal``): state index within the block -> boolean mask (B, ng)
+    from the batched family rows ``row``, machine rows ``mp`` and connection flags ``gon``."""
+    on = np.ones(row.shape[:2], dtype=bool)
+    return {0: on, 1: on, 2: on}

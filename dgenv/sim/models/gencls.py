@@ -18,6 +18,9 @@ from .. import layout as L
 from . import genrou
 from .base import Andes, ModelSpec, Param
 
+KERNEL = genrou
+"""GENCLS runs on GENROU's compiled functions (``dgenv.sim.dispatch``)."""
+
 X2_DEFAULT = "xd1"
 """The reactance a negative-sequence reactance ``x2 < 0`` (not given) defaults to."""
 
@@ -28,6 +31,7 @@ SPEC = ModelSpec(
     params=genrou.MACHINE_PARAMS + (Param("xd1", None, "pu", "transient reactance", positive=True),),
     links=genrou.MACHINE_LINKS,
     family="mach",
+    typed=True,
     states={L.X_DELTA: "delta", L.X_OMEGA: "omega"},
     andes=Andes("GENCLS", genrou.ANDES_MACHINE_FIELDS, group="SynGen", refs=genrou.ANDES_MACHINE_REFS,
                 adjust=genrou.andes_machine),
@@ -48,7 +52,7 @@ def machine_row(rec: dict, sb: float) -> np.ndarray:
     row[L.M_FN] = rec["fn"]
     row[L.M_GD1] = row[L.M_GQ1] = 1.0
     row[L.M_ISROU] = 0.0
-    row[L.M_KIND] = L.MACH_GENCLS
+    row[L.M_KIND] = SPEC.code
     genrou.set_norton(row)
     return row
 
@@ -60,3 +64,8 @@ def init_states(row: np.ndarray, v: complex, s: complex):
     e = v + complex(ra, x1) * i
     tm0 = (e * np.conj(i)).real
     return np.array([np.angle(e), 1.0, abs(e), 0.0, 0.0, 0.0]), abs(e), tm0
+
+
+def init_slot(rec: dict, system):
+    """The machine's slot at the power flow of ``system`` (``dgenv.sim.system``)."""
+    return genrou.init_synchronous(rec, system, machine_row, init_states, X2_DEFAULT)

@@ -41,7 +41,7 @@ import numpy as np
 
 from .. import layout as L
 from ..jit import jit
-from .base import Andes, Link, ModelSpec, Param
+from .base import Andes, Link, MachineInit, ModelSpec, Param
 
 
 def _check(r):
@@ -134,6 +134,7 @@ SPEC = ModelSpec(
     links=MACHINE_LINKS,
     extra_check=_check,
     family="mach",
+    typed=True,
     states={L.X_DELTA: "delta", L.X_OMEGA: "omega", L.X_E1Q: "e1q", L.X_E1D: "e1d", L.X_E2D: "e2d", L.X_E2Q: "e2q"},
     time_constants=_step_constants,
     andes=Andes("GENROU", ANDES_MACHINE_FIELDS + ('xd', 'xq', 'xd2', 'xq1', 'xq2', 'Td10', 'Td20',
@@ -160,7 +161,7 @@ def machine_row(rec: dict, sb: float) -> np.ndarray:
     row[L.M_GD2] = (xd1 - x2) / (xd1 - xl) ** 2
     row[L.M_GQ2] = (xq1 - x2) / (xq1 - xl) ** 2
     row[L.M_ISROU] = 1.0
-    row[L.M_KIND] = L.MACH_GENROU
+    row[L.M_KIND] = SPEC.code
     set_norton(row)
     return row
 
@@ -208,8 +209,9 @@ def internal_emf(x, g, mp):
 
 
 @jit(inline="always")
-def derivatives(x, dx, g, mp, id_, iq, te, vf, tm):
-    """Write the six machine state derivatives into ``dx``."""
+def derivatives(x, dx, g, mp, id_, iq, te, pe, vt, online, vf, tm):
+    """Write the six machine state derivatives into ``dx`` (``pe``, ``vt``, ``online`` unused:
+    the machine signature of ``dgenv.sim.dispatch``)."""
     dx[g, L.X_DELTA] = 2.0 * math.pi * mp[g, L.M_FN] * (x[g, L.X_OMEGA] - 1.0)
     dx[g, L.X_OMEGA] = (tm - te - mp[g, L.M_D] * (x[g, L.X_OMEGA] - 1.0)) / mp[g, L.M_M]
     if mp[g, L.M_ISROU] == 0.0:
@@ -236,3 +238,29 @@ def field_current(x, g, mp, id_):
         return 0.0
     gd1, gd2 = mp[g, L.M_GD1], mp[g, L.M_GD2]
     return x[g, L.X_E1Q] + (mp[g, L.M_XD] - mp[g, L.M_XD1]) * (gd1 * id_ - gd2 * x[g, L.X_E2D] + gd2 * x[g, L.X_E1Q])
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps (``dgenv.smallsignal``): state index within the block -> boolean mask (B, ng)
+    from the batched family rows ``row``, machine rows ``mp`` and connection flags ``gon``."""
+    on = np.ones(mp.shape[:2], dtype=bool)
+    rou = mp[:, :, L.M_ISROU] != 0.0
+    return {L.X_DELTA: on, L.X_OMEGA: on, L.X_E1Q: rou, L.X_E1D: rou, L.X_E2D: rou, L.X_E2Q: rou}
+
+
+def init_synchronous(rec: dict, system, machine_row_fn, init_states_fn, x2_default: str) -> MachineInit:
+    """``init_slot`` of a synchronous machine model with the given row builder, state
+    initialisation and default negative-sequence reactance field."""
+    row = machine_row_fn(rec, system.mva)
+    v = system.pf.v[system.net.bus_index[rec["bus"]]]
+    s = system.pf.gen_s[rec["gen"]]
+    x, vf0, tm0 = init_states_fn(row, v, s)
+    x2 = rec["x2"] if rec["x2"] >= 0 else rec[x2_default]
+    x0 = rec["x0"] if rec["x0"] >= 0 else 0.5 * x2
+    zb = system.mva / rec["Sn"]
+    return MachineInit(row, x, s.real, (x2 * zb, x0 * zb, rec["grounded"] == 1), vf0=vf0, tm0=tm0, sn=rec["Sn"])
+
+
+def init_slot(rec: dict, system) -> MachineInit:
+    """The machine's slot at the power flow of ``system`` (``dgenv.sim.system``)."""
+    return init_synchronous(rec, system, machine_row, init_states, X2_DEFAULT)

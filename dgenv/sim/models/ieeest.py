@@ -76,7 +76,7 @@ SPEC = ModelSpec(
     family="pss",
     columns={"T1": L.P_T1, "T2": L.P_T2, "T3": L.P_T3, "T4": L.P_T4, "T5": L.P_T5, "T6": L.P_T6, "KS": L.P_KS,
              "LSMAX": L.P_LSMAX, "LSMIN": L.P_LSMIN, "VCU": L.P_VCU, "VCL": L.P_VCL, "u": L.P_ON},
-    states={L.X_PSS: "ll1", L.X_PSS + 1: "ll2", L.X_PSS + 2: "wo"},
+    states={0: "ll1", 1: "ll2", 2: "wo"},
     lags=("T2", "T4", "T6"),
     check_rows=_check_rows,
     andes=Andes("IEEEST", ('idx', 'u', 'name', 'avr', 'MODE', 'busr', 'busf', 'A1', 'A2', 'A3', 'A4',
@@ -133,3 +133,11 @@ def derivatives(x, dx, g, pp, omega, vt):
     if vt > pp[g, L.P_VCU] or vt < pp[g, L.P_VCL]:
         return 0.0
     return vss
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps: in service, the lead-lags with a lag (``dgenv.smallsignal``):
+    state index within the block -> boolean mask (B, ng) from the batched family rows ``row``,
+    machine rows ``mp`` and connection flags ``gon``."""
+    pon = row[:, :, L.P_ON] != 0.0
+    return {0: pon & (row[:, :, L.P_T2] > 0.0), 1: pon & (row[:, :, L.P_T4] > 0.0), 2: pon}

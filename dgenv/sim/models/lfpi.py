@@ -48,15 +48,14 @@ constant to round-off (``N = kw*xi`` integrates back to ``xi``), and with ``kw*d
 scheme is classical RK4. Checked against small-step runs in ``tests/test_engine.py``.
 """
 
-import math
 from typing import Optional
 
 import numpy as np
 
 from .. import layout as L
 from ..jit import jit
+from . import rowen
 from .base import Andes, Link, ModelSpec, Param, PowerReference
-from .rowen import rowen_power_lags
 
 
 def _check_rows(p) -> Optional[str]:
@@ -89,11 +88,12 @@ SPEC = ModelSpec(
     family="gov",
     columns={"kp": L.G_PI_KP, "ki": L.G_PI_KI, "kw": L.G_PI_KW, "umin": L.G_PI_UMIN, "umax": L.G_PI_UMAX,
              "pref": L.G_PI_PREF, "u": L.G_PI_ON, "ws": L.G_PI_WS, "wti": L.G_PI_WTI, "wslip": L.G_PI_WSLIP},
-    states={L.X_GOV + 4: "xi"},
+    states={4: "xi"},
     check_rows=_check_rows,
     andes=Andes(None),                 # not in ANDES 2.0.0
     # the power set point; the lowest: ROWEN's steady power at fuel demand umin; ROWEN's power lags
-    power_reference=PowerReference(L.G_PI_PREF, lags=rowen_power_lags, floor=lambda g: _umin_power(g),
+    power_reference=PowerReference(L.G_PI_PREF, lags=lambda g: rowen.rowen_power_lags(g),
+                                   floor=lambda g: _umin_power(g),
                                    active=lambda g: bool(g[L.G_PI_ON] > 0), ceiling=True),
 )
 
@@ -124,43 +124,6 @@ def init_state(row: np.ndarray, pe0_sys: float, name: str) -> float:
 
 
 @jit(inline="always")
-def _phis(z):
-    """``phi_1, phi_2, phi_3`` of ``z`` (``phi_k(z) = sum_j z**j/(j+k)!``); a series near 0."""
-    if abs(z) < 0.25:
-        p1, p2, p3 = 0.0, 0.0, 0.0
-        term = 1.0
-        fact1, fact2, fact3 = 1.0, 2.0, 6.0            # (j+1)!, (j+2)!, (j+3)! at j = 0
-        for j in range(12):
-            p1 += term / fact1
-            p2 += term / fact2
-            p3 += term / fact3
-            term *= z
-            fact1 *= j + 2
-            fact2 *= j + 3
-            fact3 *= j + 4
-        return p1, p2, p3
-    ez = math.exp(z)
-    p1 = (ez - 1.0) / z
-    p2 = (ez - 1.0 - z) / (z * z)
-    p3 = (ez - 1.0 - z - 0.5 * z * z) / (z * z * z)
-    return p1, p2, p3
-
-
-@jit(inline="always")
-def etd_coefficients(z, h):
-    """ETDRK4 weights for the linear part ``c`` with ``z = c*h`` (``c = -kw``).
-
-    Returns ``(exp(z), q, f1, f2, f3)``: the stages are ``a = exp(z/2)*u + q*N(u)`` (and alike
-    for ``b``, ``c``), ``q = (h/2)*phi_1(z/2)``, and the step is ``exp(z)*u + h*(f1*N(u) +
-    2*f2*(N(a) + N(b)) + f3*N(c))`` with ``f1 = phi_1 - 3 phi_2 + 4 phi_3``, ``f2 = phi_2 -
-    2 phi_3``, ``f3 = -phi_2 + 4 phi_3`` (all 1/6 at ``z = 0``: classical RK4).
-    """
-    p1, p2, p3 = _phis(z)
-    q1, _, _ = _phis(0.5 * z)
-    return math.exp(z), 0.5 * h * q1, p1 - 3.0 * p2 + 4.0 * p3, p2 - 2.0 * p3, -p2 + 4.0 * p3
-
-
-@jit(inline="always")
 def output(xi, g, gp, pe_sys):
     """Fuel demand and the integrator derivative: ``(Fd, xi')``."""
     e = gp[g, L.G_PI_PREF] - pe_sys / gp[g, L.G_KT]
@@ -177,3 +140,16 @@ def islanded_output(xi, g, gp, omega):
     u_raw = ws * u + xi
     fd = min(max(u_raw, 0.0), gp[g, L.G_PI_UMAX])
     return fd, ws / gp[g, L.G_PI_WTI] * u + gp[g, L.G_PI_KW] * (fd - u_raw)
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps: the integrator where an LFPI drives the row
+    (``dgenv.smallsignal``): state index within the block -> boolean mask (B, ng) from the batched
+    family rows ``row``, machine rows ``mp`` and connection flags ``gon``."""
+    return {4: row[:, :, L.G_PI_ON] > 0.0}
+
+
+def reconcile(system, g: int, vt: float, pe: float) -> None:
+    """Re-reference slot ``g``'s power set point to the dynamic network solution at t = 0."""
+    if system.gov[g, L.G_PI_ON] > 0:
+        system.gov[g, L.G_PI_PREF] = pe / system.gov[g, L.G_KT]

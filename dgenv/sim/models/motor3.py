@@ -34,7 +34,7 @@ import numpy as np
 
 from .. import layout as L
 from ..jit import jit
-from .base import Andes, Link, ModelSpec, Param
+from .base import Andes, Link, MachineInit, ModelSpec, Param
 
 SPEC = ModelSpec(
     name="Motor3",
@@ -57,6 +57,7 @@ SPEC = ModelSpec(
     links=(Link("bus", ("Bus",), "bus"), Link("pq", ("PQ",), "load the motor replaces")),
     extra_check=lambda r: "c1 + c2 + c3 must be > 0" if r["c1"] + r["c2"] + r["c3"] <= 0 else None,
     family="mach",
+    typed=True,
     states={L.X_OMEGA: "omega", L.X_E1Q: "e1q", L.X_E1D: "e1d"},
     andes=Andes("Motor3", ('idx', 'u', 'name', 'bus', 'Sn', 'Vn', 'fn', 'rs', 'xs', 'rr1', 'xr1', 'rr2',
                            'xr2', 'xm', 'Hm', 'c1', 'c2', 'c3', 'zb'), group="Motor"),
@@ -81,7 +82,7 @@ def machine_row(rec: dict, sb: float) -> np.ndarray:
     row = np.zeros(L.N_MACH)
     xs, xm, xr1 = rec["xs"], rec["xm"], rec["xr1"]
     wb = 2 * math.pi * rec["fn"]
-    row[L.M_KIND] = L.MACH_MOTOR3
+    row[L.M_KIND] = SPEC.code
     row[L.M_M] = 2 * rec["Hm"] / zb
     row[L.M_RA] = rec["rs"] * zb
     row[L.M_XD] = (xs + xm) * zb
@@ -144,8 +145,9 @@ def internal_emf(x, g, mp):
 
 
 @jit(inline="always")
-def derivatives(x, dx, g, mp, id_gen, iq_gen):
-    """Motor state derivatives from the injected (generator-convention) d-q currents."""
+def derivatives(x, dx, g, mp, id_gen, iq_gen, te, pe, vt, online, vf, tm):
+    """Motor state derivatives from the injected (generator-convention) d-q currents (the other
+    arguments, the machine signature of ``dgenv.sim.dispatch``, are unused)."""
     id_ = -id_gen
     iq = -iq_gen
     e1d, e1q = x[g, L.X_E1D], x[g, L.X_E1Q]
@@ -161,3 +163,24 @@ def derivatives(x, dx, g, mp, id_gen, iq_gen):
     dx[g, L.X_E1Q] = -wb * s * e1d - (e1q - dxx * id_) / t10
     dx[g, L.X_E2D] = 0.0
     dx[g, L.X_E2Q] = 0.0
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps: speed and transient EMF (``dgenv.smallsignal``): state index
+    within the block -> boolean mask (B, ng) from the batched family rows ``row``, machine rows
+    ``mp`` and connection flags ``gon``."""
+    on = np.ones(mp.shape[:2], dtype=bool)
+    return {L.X_OMEGA: on, L.X_E1Q: on, L.X_E1D: on}
+
+
+def init_slot(rec: dict, system) -> MachineInit:
+    """The motor's slot at the power flow of ``system``: it takes over the PQ load it names; the
+    part of that load's reactive power the motor does not draw stays as an admittance."""
+    pq = system.case.find("PQ", rec["pq"])
+    if pq["bus"] != rec["bus"]:
+        raise ValueError(f"Motor3 {rec['idx']}: its load {rec['pq']!r} is at bus {pq['bus']}, not {rec['bus']}")
+    v = system.pf.v[system.net.bus_index[rec["bus"]]]
+    row = machine_row(rec, system.mva)
+    x, q_motor = init_states(row, rec, v, pq["p0"], rec["idx"])
+    return MachineInit(row, x, -pq["p0"], (row[L.M_XD2], row[L.M_XD2], False),
+                       shunt=-1j * (pq["q0"] - q_motor) / abs(v) ** 2, replaces=rec["pq"])

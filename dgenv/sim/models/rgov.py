@@ -16,8 +16,8 @@ Used where the turbine must hold the frequency of an island, as the ship's gas t
 
 from .. import layout as L
 from ..jit import jit
+from . import rowen
 from .base import Link, ModelSpec, Param, PowerReference
-from .rowen import rowen_power_lags
 
 SPEC = ModelSpec(
     name="RGOV",
@@ -36,9 +36,9 @@ SPEC = ModelSpec(
     family="gov",
     columns={"W": L.G_RG_W, "X": L.G_RG_X, "Y": L.G_RG_Y, "Z": L.G_RG_Z, "fmin": L.G_RG_FMIN, "fmax": L.G_RG_FMAX,
              "Fd0": L.G_RW_FD0},
-    states={L.X_GOV + 4: "z"},
+    states={4: "z"},
     # the no-load fuel demand Fd0 (its output's reference); the lowest: fmin; ROWEN's power lags
-    power_reference=PowerReference(L.G_RW_FD0, lags=rowen_power_lags,
+    power_reference=PowerReference(L.G_RW_FD0, lags=lambda g: rowen.rowen_power_lags(g),
                                    floor=lambda g: max(float(g[L.G_RG_FMIN]), 0.0),
                                    active=lambda g: bool(g[L.G_RG_ON] > 0)),
 )
@@ -65,3 +65,10 @@ def output(z, gp, g, omega):
     out = w * xx / y * u + z
     fd = min(max(gp[g, L.G_RW_FD0] + out, gp[g, L.G_RG_FMIN]), gp[g, L.G_RG_FMAX])
     return fd, (w * (1.0 - xx * zz / y) * u - zz * z) / y
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps: the lag where an RGOV drives the row (``dgenv.smallsignal``):
+    state index within the block -> boolean mask (B, ng) from the batched family rows ``row``,
+    machine rows ``mp`` and connection flags ``gon``."""
+    return {4: row[:, :, L.G_RG_ON] > 0.0}

@@ -24,6 +24,7 @@ import numpy as np
 
 from .. import layout as L
 from ..jit import jit
+from . import lfpi, rgov
 from .base import Andes, Link, ModelSpec, Param
 
 SPEC = ModelSpec(
@@ -51,7 +52,7 @@ SPEC = ModelSpec(
     columns={"K6": L.G_RW_K6, "K3": L.G_RW_K3, "a": L.G_RW_A, "b": L.G_RW_B, "c": L.G_RW_C, "TF": L.G_RW_TF,
              "KF": L.G_RW_KF, "ECR": L.G_RW_ECR, "TCD": L.G_RW_TCD, "af2": L.G_RW_AF2, "bf2": L.G_RW_BF2,
              "cf2": L.G_RW_CF2, "Fd0": L.G_RW_FD0},
-    states={L.X_GOV: "vp", L.X_GOV + 1: "wf", L.X_GOV + 2: "cb", L.X_GOV + 3: "w2"},
+    states={0: "vp", 1: "wf", 2: "cb", 3: "w2"},
     lags=("TF", "ECR", "TCD"),
     time_constants=lambda row: [("B/C", row[L.G_RW_B] / row[L.G_RW_C])],
     andes=Andes(None),                 # not in ANDES 2.0.0
@@ -83,9 +84,34 @@ def init_states(row: np.ndarray, tm0_sys: float, name: str):
     return np.array([vp, w2, w2, w2, 0.0])
 
 
+EXPONENTIAL_STATE = 4
+"""The attached controller's integrator (index in the governor block), integrated exponentially
+with LFPI's anti-windup rate as its linear part (``kernel._rk4``)."""
+
+
 @jit(inline="always")
-def derivatives(x, dx, g, gp, omega, fd):
-    """ROWEN state derivatives for fuel demand ``fd``; returns the torque on the system base."""
+def exponential_rate(gp, g):
+    """1/s: LFPI's anti-windup rate ``kw`` where an LFPI drives the row, else -1 (none)."""
+    if gp[g, L.G_PI_ON] > 0.0:
+        return gp[g, L.G_PI_KW]
+    return -1.0
+
+
+@jit(inline="always")
+def derivatives(x, dx, g, gp, omega, pe, online):
+    """ROWEN state derivatives, and its controller's: the fuel demand ``Fd`` comes from the LFPI
+    (power PI while ``online``, speed mode while disconnected), from RGOV, or is the constant
+    ``Fd0``. Returns the torque on the system base."""
+    if gp[g, L.G_PI_ON] > 0.0:
+        if online:
+            fd, dxi = lfpi.output(x[g, L.X_GOV + 4], g, gp, pe)
+        else:
+            fd, dxi = lfpi.islanded_output(x[g, L.X_GOV + 4], g, gp, omega)
+    elif gp[g, L.G_RG_ON] > 0.0:
+        fd, dxi = rgov.output(x[g, L.X_GOV + 4], gp, g, omega)
+    else:
+        fd, dxi = gp[g, L.G_RW_FD0], 0.0
+    dx[g, L.X_GOV + 4] = dxi
     wc = omega * (gp[g, L.G_RW_K6] + gp[g, L.G_RW_K3] * fd) - gp[g, L.G_RW_KF] * x[g, L.X_GOV + 1]
     dx[g, L.X_GOV + 0] = (gp[g, L.G_RW_A] * wc - gp[g, L.G_RW_C] * x[g, L.X_GOV + 0]) / gp[g, L.G_RW_B]
     dx[g, L.X_GOV + 1] = (x[g, L.X_GOV + 0] - x[g, L.X_GOV + 1]) / gp[g, L.G_RW_TF]
@@ -105,3 +131,11 @@ def rowen_power_lags(gov) -> float:
     """s: the lags of ROWEN's power path (valve B, fuel system TF, combustion ECR, compressor
     discharge TCD), summed: how fast a power reference of the turbine can be followed."""
     return float(gov[L.G_RW_B] + gov[L.G_RW_TF] + gov[L.G_RW_ECR] + gov[L.G_RW_TCD])
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps: the combustor lag only with ECR > 0 (``dgenv.smallsignal``):
+    state index within the block -> boolean mask (B, ng) from the batched family rows ``row``,
+    machine rows ``mp`` and connection flags ``gon``."""
+    on = np.ones(row.shape[:2], dtype=bool)
+    return {0: on, 1: on, 2: row[:, :, L.G_RW_ECR] > 0.0, 3: on}

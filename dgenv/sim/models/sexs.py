@@ -35,7 +35,7 @@ SPEC = ModelSpec(
     typed=True,
     columns={"TATB": L.E_SEXS_TATB, "TB": L.E_SEXS_TB, "K": L.E_SEXS_K, "TE": L.E_SEXS_TE,
              "EMIN": L.E_SEXS_EMIN, "EMAX": L.E_SEXS_EMAX, "vref": L.E_VREF},
-    states={L.X_EXC: "ll", L.X_EXC + 1: "efd"},
+    states={0: "ll", 1: "efd"},
     lags=("TE", "TB"),
     andes=Andes("SEXS", ('idx', 'u', 'name', 'syn', 'TATB', 'TB', 'K', 'TE', 'EMIN', 'EMAX'),
                 group="Exciter", refs={"syn": "SynGen"}),
@@ -61,7 +61,7 @@ def init_states(row: np.ndarray, vf0: float, vt0: float, xadifd0: float, name: s
 
 
 @jit(inline="always")
-def derivatives(x, dx, g, ep, vt, vs):
+def derivatives(x, dx, g, ep, mp, vt, vs, id_):
     """Exciter state derivatives; returns the field voltage ``vf``."""
     vi = ep[g, L.E_VREF] - vt + vs
     tatb = ep[g, L.E_SEXS_TATB]
@@ -84,3 +84,10 @@ def clamp(x, g, ep):
         x[g, L.X_EXC + 1] = ep[g, L.E_SEXS_EMAX]
     elif x[g, L.X_EXC + 1] < ep[g, L.E_SEXS_EMIN]:
         x[g, L.X_EXC + 1] = ep[g, L.E_SEXS_EMIN]
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps (``dgenv.smallsignal``): state index within the block -> boolean mask (B, ng)
+    from the batched family rows ``row``, machine rows ``mp`` and connection flags ``gon``."""
+    on = np.ones(row.shape[:2], dtype=bool)
+    return {0: on, 1: on}

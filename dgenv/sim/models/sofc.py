@@ -43,7 +43,7 @@ import numpy as np
 
 from .. import layout as L
 from ..jit import jit
-from .base import Link, ModelSpec, Param, PowerReference
+from .base import Link, MachineInit, ModelSpec, Param, PowerReference
 
 F_KMOL = 96485e3        # C/kmol
 R_KMOL = 8314.0         # J/(kmol K)
@@ -86,6 +86,7 @@ SPEC = ModelSpec(
         "utilisation limits must satisfy Umin <= Uopt <= Umax" if not r["Umin"] <= r["Uopt"] <= r["Umax"]
         else ("mmin < m0 < mmax is required" if not r["mmin"] < r["m0"] < r["mmax"] else None)),
     family="mach",
+    typed=True,
     columns={"kp_p": L.M_FC_KPP, "ki_p": L.M_FC_KIP, "kp_v": L.M_FC_KPV, "ki_v": L.M_FC_KIV, "pref": L.M_FC_PREF,
              "vref": L.M_FC_VREF},
     states={L.X_DELTA: "xi_p", L.FC_XIV: "xi_v", L.FC_PM: "pm", L.FC_VM: "vm", L.FC_I: "i_fc",
@@ -103,7 +104,7 @@ def machine_row(rec: dict, sb: float) -> np.ndarray:
     """Machine-slot row of a fuel cell (references and ``kv`` are set by ``init_states``)."""
     zb = sb / rec["Sn"]
     row = np.zeros(L.N_MACH)
-    row[L.M_KIND] = L.MACH_SOFC
+    row[L.M_KIND] = SPEC.code
     row[L.M_M] = 1.0
     row[L.M_XD2] = rec["X"] * zb
     y = 1.0 / complex(0.0, row[L.M_XD2])
@@ -188,8 +189,10 @@ def internal_emf(x, g, mp):
 
 
 @jit(inline="always")
-def derivatives(x, dx, g, mp, p, vt, online):
-    """Fuel-cell and PCU state derivatives; ``p`` (system base) and ``vt`` at the terminal.
+def derivatives(x, dx, g, mp, id_, iq, te, p, vt, online, vf, tm):
+    """Fuel-cell and PCU state derivatives; ``p`` (system base) and ``vt`` at the terminal
+    (``id_``, ``iq``, ``te``, ``vf``, ``tm`` unused: the machine signature of
+    ``dgenv.sim.dispatch``).
 
     While the unit is disconnected (``online`` false) the PCU's integrators and measurement
     filters hold their values (no windup); the stack keeps following its set point.
@@ -218,3 +221,36 @@ def derivatives(x, dx, g, mp, p, vt, online):
     dx[g, L.FC_PH2O] = (2.0 * kr * i / mp[g, L.M_FC_KH2O] - x[g, L.FC_PH2O]) / mp[g, L.M_FC_TH2O]
     for k in range(L.FC_PH2O + 1, L.NSTATE):
         dx[g, k] = 0.0
+
+
+PHYSICAL_STATES = (L.FC_I, L.FC_QH2, L.FC_PH2, L.FC_PO2, L.FC_PH2O)
+"""The stack's states (A, kmol/s, atm): the linearisation scales their perturbation by their size."""
+
+
+def active_states(row, mp, gon) -> dict:
+    """States the linearisation keeps: the stack's always, the PCU's while connected
+    (``dgenv.smallsignal``): state index within the block -> boolean mask (B, ng) from the batched
+    family rows ``row``, machine rows ``mp`` and connection flags ``gon``."""
+    on = np.ones(mp.shape[:2], dtype=bool)
+    out = {k: on for k in PHYSICAL_STATES}
+    out.update({k: gon > 0 for k in (L.X_DELTA, L.FC_XIV, L.FC_PM, L.FC_VM)})
+    return out
+
+
+def init_slot(rec: dict, system) -> MachineInit:
+    """The fuel cell's slot at the power flow of ``system`` (``dgenv.sim.system``)."""
+    row = machine_row(rec, system.mva)
+    s = system.pf.gen_s[rec["gen"]]
+    x = init_states(row, rec, system.pf.v[system.net.bus_index[rec["bus"]]], s)
+    return MachineInit(row, x, s.real, (row[L.M_XD2], row[L.M_XD2], False))
+
+
+def reconcile(system, g: int, vt: float, pe: float) -> None:
+    """Re-reference slot ``g`` to the dynamic network solution at t = 0 (terminal voltage ``vt``,
+    power ``pe``): the power and voltage references, their measurements and the stack."""
+    system.mach[g, L.M_FC_PREF] = pe
+    system.mach[g, L.M_FC_VREF] = vt
+    system.x0[g, L.FC_PM] = pe
+    system.x0[g, L.FC_VM] = vt
+    stack = steady_stack(system.mach[g], pe * system.mach[g, L.M_FC_PBASE], system.gen_ids[g])
+    system.x0[g, list(PHYSICAL_STATES)] = stack[:5]

@@ -1,0 +1,224 @@
+"""The kernel's device dispatch, generated from the model registry.
+
+The compiled kernel (``kernel.py``) names no device model: it calls the functions of a module
+generated here from ``models.REGISTRY``, which choose a model by the type code in its row
+(``layout.TYPE_COLUMN``) and call the model module's compiled functions. A model module
+provides, by family, functions with one signature each (units: per unit on the system base,
+rad, s):
+
+- machine (``"mach"``): ``internal_emf(x, g, mp) -> (E, rot)``, the EMF behind ``ra + j*xd2``
+  in the network frame and the rotation from the network to the d-q frame; ``derivatives(x,
+  dx, g, mp, id_, iq, te, pe, vt, online, vf, tm)``, which writes the machine's state
+  derivatives (``vf``, ``tm``: the field voltage and the mechanical torque from the slot's
+  controllers, for the machine models they drive: ``models.controlled_machines``). A model may
+  run on another model's functions: ``KERNEL = <module>`` (GENCLS on GENROU's);
+- stabiliser (``"pss"``): ``derivatives(x, dx, g, pp, omega, vt) -> vs``;
+- exciter (``"exc"``): ``derivatives(x, dx, g, ep, mp, vt, vs, id_) -> vf``;
+- governor (``"gov"``): ``derivatives(x, dx, g, gp, omega, pe, online) -> tm`` (system base);
+- any family, optionally: ``clamp(x, g, row)``, the limits of anti-windup states after a step;
+- a governor, optionally: ``exponential_rate(gp, g) -> float``, the linear decay rate (1/s,
+  negative: none) of state ``EXPONENTIAL_STATE`` (index within the block), which the RK4 step
+  integrates exponentially (``kernel._rk4``).
+
+States a model leaves below its block's length get zero derivatives from the dispatch. A slot
+whose exciter or governor row carries no type code gets the constant field voltage
+``E_VF0`` or torque ``G_TM0`` its machine was initialised with.
+
+The source is written once per content into numba's cache directory (the name carries a hash
+of the text, so two versions never share a file) and imported from there, so that numba can
+cache what it compiles from it. :func:`source` returns it for reading.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+
+import numba as nb
+
+from . import layout as L
+from .models import REGISTRY, by_family, controlled_machines, module, slot_layout, state_count
+
+_MODULE = "dgenv.sim._device_dispatch"
+_MACHINE_ARGS = "x, dx, g, mp, id_, iq, te, pe, vt, online, vf, tm"
+
+
+def _kernel_module(name: str):
+    mod = module(name)
+    return getattr(mod, "KERNEL", mod)
+
+
+def _alias(mod) -> str:
+    return "_" + mod.__name__.rsplit(".", 1)[-1]
+
+
+def _codes_by_kernel(family: str) -> list:
+    """``[(kernel module, [model names]), ...]`` of the typed models of ``family``, in
+    registration order of the first model of each kernel."""
+    out = []
+    for name in by_family(family):
+        s = REGISTRY[name]
+        if not (s.typed and name in _dynamic(family)):
+            continue
+        mod = _kernel_module(name)
+        for entry in out:
+            if entry[0] is mod:
+                entry[1].append(name)
+                break
+        else:
+            out.append((mod, [name]))
+    return out
+
+
+def _dynamic(family: str) -> tuple:
+    """The models of ``family`` with compiled equations (a row builder's ``derivatives``)."""
+    return tuple(n for n in by_family(family) if hasattr(_kernel_module(n), "derivatives"))
+
+
+def _test(var: str, names) -> str:
+    return " or ".join(f"{var} == {REGISTRY[n].code}" for n in names)
+
+
+def _zero_tail(indent: str, start: str, used: int, length: int) -> list:
+    if used >= length:
+        return []
+    return [f"{indent}for k in range({used}, {length}):", f"{indent}    dx[g, {start} + k] = 0.0"]
+
+
+def _machines(lay) -> list:
+    ctrl = set(controlled_machines())
+    lines = ["@jit(inline='always')", "def machine_emf(x, g, mp):",
+             '    """The EMF and frame rotation of the machine in slot ``g``."""',
+             f"    kind = mp[g, {L.M_KIND}]"]
+    groups = _codes_by_kernel("mach")
+    for mod, names in groups[:-1]:
+        lines += [f"    if {_test('kind', names)}:", f"        return {_alias(mod)}.internal_emf(x, g, mp)"]
+    lines += [f"    return {_alias(groups[-1][0])}.internal_emf(x, g, mp)", "", ""]
+    lines += ["@jit(inline='always')",
+              "def machine(x, dx, g, mp, ep, pp, gp, id_, iq, te, pe, vt, omega, online):",
+              '    """State derivatives of slot ``g``: its machine and, for a machine they drive, its'
+              ' controllers."""',
+              f"    kind = mp[g, {L.M_KIND}]"]
+    for i, (mod, names) in enumerate(groups):
+        last = i == len(groups) - 1
+        ind = "    " if last else "        "
+        if not last:
+            lines.append(f"    if {_test('kind', names)}:")
+        if all(n in ctrl for n in names):
+            lines += [f"{ind}vs = stabiliser(x, dx, g, pp, omega, vt)",
+                      f"{ind}vf = exciter(x, dx, g, ep, mp, vt, vs, id_)",
+                      f"{ind}tm = governor(x, dx, g, gp, omega, pe, online)",
+                      f"{ind}{_alias(mod)}.derivatives({_MACHINE_ARGS})"]
+            lines += _zero_tail(ind, "0", max(state_count(n) for n in names), lay["BLOCK_LENGTH"]["mach"])
+        elif not any(n in ctrl for n in names):
+            lines += [f"{ind}vf = 0.0", f"{ind}tm = 0.0", f"{ind}{_alias(mod)}.derivatives({_MACHINE_ARGS})"]
+            lines += _zero_tail(ind, "0", max(state_count(n) for n in names), lay["NSTATE"])
+        else:
+            raise ValueError(f"models {names} share compiled functions but not their controllers")
+        lines.append(f"{ind}return")
+    lines += ["", ""]
+    lines += ["@jit(inline='always')", "def speed_guarded(mp, g):",
+              '    """Whether the machine in slot ``g`` is synchronous (its speed is guarded)."""',
+              f"    kind = mp[g, {L.M_KIND}]",
+              f"    return {_test('kind', [n for n in by_family('mach') if REGISTRY[n].group == 'synchronous'])}",
+              "", ""]
+    return lines
+
+
+def _controller(family: str, fn: str, args: str, ret: str, none: str, lay) -> list:
+    """Dispatch function ``fn`` of a controller family; ``none``: the value without a model."""
+    start = {"exc": "L.X_EXC", "pss": "L.X_PSS", "gov": "L.X_GOV"}[family]
+    length = lay["BLOCK_LENGTH"][family]
+    lines = ["@jit(inline='always')", f"def {fn}({args}):",
+             f'    """The {fn} of slot ``g``: its state derivatives; returns {ret}."""']
+    names = _dynamic(family)
+    if names and not any(REGISTRY[n].typed for n in names):
+        if len(names) > 1:
+            raise ValueError(f"{family} models {names} need type codes (typed=True) to be told apart")
+        lines.append(f"    out = {_alias(_kernel_module(names[0]))}.derivatives({args})")
+        lines += _zero_tail("    ", start, state_count(names[0]), length)
+        return lines + ["    return out", "", ""]
+    lines.append(f"    code = {args.split(', ')[3]}[g, {L.TYPE_COLUMN[family]}]")
+    for mod, group in _codes_by_kernel(family):
+        lines += [f"    if {_test('code', group)}:", f"        out = {_alias(mod)}.derivatives({args})"]
+        lines += _zero_tail("        ", start, max(state_count(n) for n in group), length)
+        lines.append("        return out")
+    lines += _zero_tail("    ", start, 0, length)
+    return lines + [f"    return {none}", "", ""]
+
+
+def _clamp_and_rates() -> list:
+    lines = ["@jit(inline='always')", "def clamp(x, g, ep, gp):",
+             '    """Hold the anti-windup states of slot ``g`` inside their limits (after a step)."""']
+    body = []
+    for family, row in (("exc", "ep"), ("gov", "gp")):
+        clamped = [(mod, names) for mod, names in _codes_by_kernel(family) if hasattr(mod, "clamp")]
+        if clamped:
+            body.append(f"    code = {row}[g, {L.TYPE_COLUMN[family]}]")
+        for mod, names in clamped:
+            body += [f"    if {_test('code', names)}:", f"        {_alias(mod)}.clamp(x, g, {row})"]
+    lines += body or ["    return"]
+    lines += ["", ""]
+    rated = [(mod, names) for mod, names in _codes_by_kernel("gov") if hasattr(mod, "exponential_rate")]
+    index = {mod.EXPONENTIAL_STATE for mod, _ in rated}
+    if len(index) > 1:
+        raise ValueError(f"governor models declare different exponential states: {sorted(index)}")
+    lines += [f"EXPONENTIAL_STATE = L.X_GOV + {index.pop() if index else 0}", "", "",
+              "@jit(inline='always')", "def exponential_rate(gp, g):",
+              '    """1/s: the linear decay rate of slot ``g``\'s exponentially integrated state '
+              '(negative: none)."""']
+    if rated:
+        lines.append(f"    code = gp[g, {L.G_TYPE}]")
+    for mod, names in rated:
+        lines += [f"    if {_test('code', names)}:", f"        return {_alias(mod)}.exponential_rate(gp, g)"]
+    return lines + ["    return -1.0", ""]
+
+
+def source() -> str:
+    """The text of the generated dispatch module for the registered models."""
+    lay = slot_layout()
+    mods = []
+    for family in ("mach", "exc", "pss", "gov"):
+        for name in _dynamic(family):
+            mod = _kernel_module(name)
+            if mod not in mods:
+                mods.append(mod)
+    head = ['"""Device dispatch of the simulator\'s kernel, generated by ``dgenv.sim.dispatch`` from the',
+            'model registry; it is rewritten from the declarations, not edited."""', "",
+            "from dgenv.sim import layout as L",
+            "from dgenv.sim.jit import jit"]
+    head += [f"from {m.__package__} import {m.__name__.rsplit('.', 1)[-1]} as {_alias(m)}" for m in mods]
+    body = _machines(lay)
+    body += _controller("pss", "stabiliser", "x, dx, g, pp, omega, vt", "the output ``vs``", "0.0", lay)
+    body += _controller("exc", "exciter", "x, dx, g, ep, mp, vt, vs, id_", "the field voltage ``vf``",
+                        f"ep[g, {L.E_VF0}]", lay)
+    body += _controller("gov", "governor", "x, dx, g, gp, omega, pe, online",
+                        "the mechanical torque (system base)", f"gp[g, {L.G_TM0}]", lay)
+    body += _clamp_and_rates()
+    return "\n".join(head + ["", ""] + body)
+
+
+def _load():
+    text = source()
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    folder = nb.config.CACHE_DIR
+    path = os.path.join(folder, f"device_dispatch_{digest}.py")
+    if not os.path.isfile(path):
+        os.makedirs(folder, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(_MODULE, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[_MODULE] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+compiled = sys.modules.get(_MODULE) or _load()
+"""The generated module: ``machine_emf``, ``machine``, ``speed_guarded``, ``stabiliser``,
+``exciter``, ``governor``, ``clamp``, ``exponential_rate`` and ``EXPONENTIAL_STATE``."""
