@@ -81,8 +81,8 @@ from .sim.models import BLOCKS, REGISTRY, block_start, by_family, by_group, cont
 __all__ = [
     "SmallSignalResult", "NotAtEquilibriumError", "linearise", "linearise_batch", "eigen_analysis",
     "active_state_mask", "state_names", "damping_ratio", "frequency_hz", "min_damping_ratio",
-    "PssDampingObjective", "damping_for_pss", "with_ieeest", "add_cli", "cli_main", "stability_margin",
-    "damping_batch",
+    "PssDampingObjective", "damping_for_pss", "with_stabiliser", "with_ieeest", "add_cli", "cli_main",
+    "stability_margin", "damping_batch",
 ]
 
 STEP = 1e-5              # relative central-difference step, exact network solve
@@ -715,16 +715,17 @@ def damping_batch(sim, scenarios=None, *, freq_band=(0.0, math.inf), zero_tol: f
     return margin, resid
 
 
-def _pss_of(system, gen) -> str:
+def _pss_of(system, gen) -> tuple:
+    """``(model, idx)`` of the stabiliser of machine ``gen``."""
     if gen not in system.gen_slot:
         raise ValueError(f"gens: no machine {gen!r} in case {system.case.name} "
                          f"(machines: {', '.join(map(str, system.gen_ids))})")
     g = system.gen_slot[gen]
     for (model, idx), slot in system.slot_of.items():
         if slot == g and model in by_group("pss"):
-            return idx
-    raise ValueError(f"gens: machine {gen!r} has no IEEEST stabiliser in case {system.case.name} "
-                     "(add one with dgenv.smallsignal.with_ieeest)")
+            return model, idx
+    raise ValueError(f"gens: machine {gen!r} has no stabiliser in case {system.case.name} "
+                     "(add one with dgenv.smallsignal.with_stabiliser)")
 
 
 def _id_list(values, name: str, what: str) -> list:
@@ -737,7 +738,8 @@ def _id_list(values, name: str, what: str) -> list:
 
 
 class PssDampingObjective:
-    """Smallest electromechanical damping ratio as a function of IEEEST parameters, batched.
+    """Smallest electromechanical damping ratio as a function of stabiliser (IEEEST) parameters,
+    batched.
 
     ``objective(params)`` with ``params`` of shape (N, len(gens) * len(fields)) (columns:
     for each machine of ``gens`` in order, its ``fields`` in order) returns ``zeta_min`` (N,):
@@ -747,7 +749,8 @@ class PssDampingObjective:
     point, so it stays an equilibrium whatever its parameters. Invalid parameter values
     (``set_param``'s checks: time constants >= 0, T6 > 0) raise ``ValueError``.
 
-    ``fields``: IEEEST names of ``layout.COLUMNS["IEEEST"]`` (``KS``, ``T1`` ... ``T6``).
+    ``fields``: settable fields of the machines' stabiliser model (``layout.COLUMNS``; IEEEST:
+    ``KS``, ``T1`` ... ``T6``).
     ``freq_band``: Hz, the modes the objective looks at (default 0.1-3 Hz).
     """
 
@@ -755,12 +758,13 @@ class PssDampingObjective:
                  freq_band=FREQ_BAND, zero_tol: float = ZERO_TOL, without: Iterable[str] = ()):
         self.system = _system_of(case, without)
         self.gens = _id_list(gens, "gens", "machine idx")
-        self.fields = _id_list(fields, "fields", "IEEEST field names")
-        cols = L.COLUMNS["IEEEST"]
-        for f in self.fields:
-            if f not in cols:
-                raise ValueError(f"fields: IEEEST has no field {f!r} (fields: {', '.join(sorted(cols))})")
+        self.fields = _id_list(fields, "fields", "stabiliser field names")
         self.pss = [_pss_of(self.system, g) for g in self.gens]
+        for model in sorted({m for m, _ in self.pss}):
+            cols = L.COLUMNS[model]
+            for f in self.fields:
+                if f not in cols:
+                    raise ValueError(f"fields: {model} has no field {f!r} (fields: {', '.join(sorted(cols))})")
         self.freq_band = _band(freq_band)
         self.zero_tol = float(zero_tol)
         self._sim = None
@@ -788,11 +792,11 @@ class PssDampingObjective:
             raise ValueError("params: values must be finite")
         sim = self.simulator(p.shape[0])
         base = self.system.pss
-        for g_i, pss_idx in enumerate(self.pss):
-            slot = self.system.slot_of[("IEEEST", pss_idx)]
+        for g_i, (model, pss_idx) in enumerate(self.pss):
+            slot = self.system.slot_of[(model, pss_idx)]
             sim.pss[:, slot, :] = base[slot]
             for f_i, fld in enumerate(self.fields):
-                sim.set_param("IEEEST", pss_idx, fld, p[:, g_i * len(self.fields) + f_i])
+                sim.set_param(model, pss_idx, fld, p[:, g_i * len(self.fields) + f_i])
         pts = _points(sim, None)
         jacs = _jacobians(pts, _default_step(self.system, None), False)
         lo, hi = self.freq_band
@@ -806,7 +810,7 @@ class PssDampingObjective:
 
 def damping_for_pss(case, gens: Sequence, params, fields: Sequence[str] = ("KS", "T1", "T2", "T3", "T4"), *,
                     freq_band=FREQ_BAND, without: Iterable[str] = ()) -> np.ndarray:
-    """``zeta_min[N]``: smallest damping ratio in ``freq_band`` (Hz) for each IEEEST parameter row.
+    """``zeta_min[N]``: smallest damping ratio in ``freq_band`` (Hz) for each stabiliser parameter row.
 
     One-shot form of :class:`PssDampingObjective` (keep an instance to reuse its Simulator
     across optimiser iterations). ``params``: (N, len(gens) * len(fields)).
@@ -814,37 +818,47 @@ def damping_for_pss(case, gens: Sequence, params, fields: Sequence[str] = ("KS",
     return PssDampingObjective(case, gens, fields, freq_band=freq_band, without=without)(params)
 
 
-def with_ieeest(case, gens: Sequence, **fields):
-    """A copy of ``case`` with an IEEEST (speed input, no filter) on the exciter of each machine
-    in ``gens``: idx ``PSS_<gen>``, the IEEEST defaults of ``models/ieeest.py`` overridden by
-    ``fields`` (e.g. ``KS=5, T1=0.2``). For PSS design on ``wscc9``, which ships without one."""
+def with_stabiliser(case, gens: Sequence, model: Optional[str] = None, **fields):
+    """A copy of ``case`` with a stabiliser of ``model`` (default: the suite's one ``pss`` model,
+    IEEEST with speed input and no filter) on the exciter of each machine in ``gens``: idx
+    ``PSS_<gen>``, the model's defaults overridden by ``fields`` (e.g. ``KS=5, T1=0.2``). For PSS
+    design on ``wscc9``, which ships without one."""
     from .cases import load_case
     from .cases.loader import CaseError
-    from .sim.models.ieeest import SPEC
 
+    model = model or by_group("pss")[0]
+    if model not in by_group("pss"):
+        raise ValueError(f"model: {model!r} is not a stabiliser model (stabilisers: {', '.join(by_group('pss'))})")
+    spec = REGISTRY[model]
+    link = next(lk.name for lk in spec.links if set(lk.target) <= set(by_group("exciter")))
     c = case if hasattr(case, "to_dict") else _load(case)
     data = c.to_dict()
-    known = {p.name for p in SPEC.params}
+    known = {p.name for p in spec.params}
     for k in fields:
         if k not in known:
-            raise ValueError(f"fields: IEEEST has no field {k!r}")
+            raise ValueError(f"fields: {model} has no field {k!r}")
     exc_of = {}
     for m in by_group("exciter"):
         for r in data.get(m, []):
             exc_of[r["syn"]] = r["idx"]
-    have = {r["avr"] for r in data.get("IEEEST", [])}
+    have = {r[link] for m in by_group("pss") for r in data.get(m, [])}
     recs = []
     for g in gens:
         if g not in exc_of:
-            raise ValueError(f"gens: machine {g!r} has no exciter in case {c.name} (an IEEEST feeds an exciter)")
+            raise ValueError(f"gens: machine {g!r} has no exciter in case {c.name} (a stabiliser feeds an exciter)")
         if exc_of[g] in have:
-            raise ValueError(f"gens: machine {g!r} already has an IEEEST")
-        recs.append({"idx": f"PSS_{g}", "avr": exc_of[g], **{k: float(v) for k, v in fields.items()}})
-    data["IEEEST"] = list(data.get("IEEEST", [])) + recs
+            raise ValueError(f"gens: machine {g!r} already has a stabiliser")
+        recs.append({"idx": f"PSS_{g}", link: exc_of[g], **{k: float(v) for k, v in fields.items()}})
+    data[model] = list(data.get(model, [])) + recs
     try:
         return load_case(data)
     except CaseError as exc:
         raise ValueError(f"fields: {exc}") from None
+
+
+def with_ieeest(case, gens: Sequence, **fields):
+    """:func:`with_stabiliser` with the IEEEST model (speed input, no filter)."""
+    return with_stabiliser(case, gens, None, **fields)
 
 
 # ----------------------------------------------------------------------------------------------

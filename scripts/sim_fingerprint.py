@@ -1,8 +1,8 @@
 """Behaviour lock of the simulator: a fingerprint of every recorded array of a fixed study.
 
-Every shipped case (``dgenv/cases/data``) and two variants that exercise models no shipped
-case uses (``wscc9`` with a GAST on each machine, ``wscc9`` with an IEEEST on each EXST1) run
-one batch of five scenarios for 1.5 s:
+Every shipped case (``dgenv/cases/data``) and three variants that exercise models no shipped
+case uses (``wscc9`` with a GAST, or a TGOV1, on each machine, ``wscc9`` with an IEEEST on each
+EXST1) run one batch of five scenarios for 1.5 s:
 
 0. a 3-phase bolted fault at the ``bus2`` end of the middle line, 80 ms, cleared by tripping
    the line;
@@ -68,7 +68,7 @@ def _max_abs(a) -> float:
 
 
 def variants() -> dict:
-    """``{name: case}``: the shipped cases and the two model variants (see the module docstring)."""
+    """``{name: case}``: the shipped cases and the three model variants (see the module docstring)."""
     out = {name: load_case(name) for name in list_cases()}
     data = load_case("wscc9").to_dict()
     data["GAST"] = [{"idx": f"GAST_{g}", "syn": g, "Tn": 250.0, "R": 0.05, "VMAX": 1.2, "VMIN": 0.0,
@@ -78,13 +78,17 @@ def variants() -> dict:
     data["IEEEST"] = [{"idx": f"PSS_{r['syn']}", "avr": r["idx"], "KS": 2.0, "T1": 0.2, "T2": 0.05,
                        "T3": 0.2, "T4": 0.05, "T5": 3.0, "T6": 3.0} for r in data["EXST1"]]
     out["wscc9+IEEEST"] = load_case(data)
+    data = load_case("wscc9").to_dict()
+    data["TGOV1"] = [{"idx": f"TG_{g}", "syn": g, "Tn": 250.0, "R": 0.05, "VMAX": 1.2, "VMIN": 0.0, "T1": 0.5,
+                      "T2": 1.0, "T3": 5.0, "Dt": 0.1} for g in ("G1", "G2", "G3")]
+    out["wscc9+TGOV1"] = load_case(data)
     return out
 
 
 def _setting_change(case):
     """``(model, idx, field, value)`` of the controller setting changed in scenario 1."""
     for model, field, scale in (("IEEEST", "KS", 2.0), ("SEXS", "K", 0.5), ("EXST1", "KA", 0.5),
-                                ("LFPI", "kp", 2.0), ("GAST", "R", 2.0)):
+                                ("LFPI", "kp", 2.0), ("GAST", "R", 2.0), ("TGOV1", "R", 2.0)):
         recs = case.records(model)
         if recs:
             return model, recs[0]["idx"], field, recs[0][field] * scale

@@ -56,7 +56,7 @@ def test_environment_tables():
             info = table[case]
             assert (info.name, info.gym_id, info.case, info.title, info.version) == \
                 (p.env_name(version), p.gym_id(version), case, p.title, version)
-            assert (ROOT / "dgenv" / "envs" / f"{info.name}.py").is_file()
+            assert not (ROOT / "dgenv" / "envs" / f"{info.name}.py").exists()      # made from the profile
         faults = [((d.disturbances[0].a, d.disturbances[0].b), d.disturbances[0].t_on, d.disturbances[0].t_off)
                   for d in D.default_scenarios(case)]
         assert faults == [f for f in p.default_faults for _ in ("trip", "keep")]
@@ -124,7 +124,7 @@ def test_speed_and_classifier_tables():
     from dgenv.baselines import classifier, classifier_data
     from dgenv.speed import environments
 
-    assert environments.CASES == tuple(c for c, p in PROFILES.items() if p.speed_bench) == CASES
+    assert environments.CASES == tuple(c for c, p in PROFILES.items() if p.speed_bench) == SHIPPED
     assert classifier_data.FEEDER_CASES[:3] == ("ieee37_2mt", "ieee37_3mt", "ieee37_mt_sofc")
     assert classifier_data.NETWORK_CASES[:1] == ("aens",)
     for case, p in PROFILES.items():

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 import dgenv.envs as E
+from dgenv.cases.profiles import PROFILES
 from dgenv.envs import options as O
 from dgenv.envs.core import EnvConfig
 from dgenv.envs.cost_reward import default_reward_scale
@@ -161,7 +162,7 @@ def test_v1_defaults_are_the_tables(case):
         if name in EnvConfig.__dataclass_fields__ and not O.BY_NAME[name].differs_in_v1():
             assert getattr(env.cfg, name) == getattr(v0.cfg, name), name
     assert O.BY_NAME["settings"].differs_in_v1() and env.core.table.source != "default" \
-        or case == "ieee37_mt_sofc"                         # no controller database: the v0 table
+        or PROFILES[case].controller_db is None             # no controller database: the v0 table
 
 
 # ---------------- every option accepted, every bad value named ----------------

@@ -1,6 +1,7 @@
 """Interface tests of the environments: PettingZoo and Gymnasium API checks, spaces, masks,
 errors on bad actions, long random and adversarial runs, settings files."""
 
+import importlib
 import json
 import warnings
 
@@ -10,13 +11,15 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, seed_test
 
 import dgenv.envs
-from dgenv.envs import aens_v0, ieee37_2mt_v0, ieee37_3mt_v0, ieee37_mt_sofc_v0
+from dgenv.envs import aens_v0, ieee37_2mt_v0, ieee37_3mt_v0, ieee37_mt_sofc_v0  # noqa: F401
 from dgenv.envs.vector import DGVectorEnv
 from dgenv.scenarios import Scenario, fault
 
-MODULES = [ieee37_2mt_v0, ieee37_3mt_v0, ieee37_mt_sofc_v0, aens_v0]
+# every v0 task, the tasks a profile alone adds included
+MODULES = [importlib.import_module(f"dgenv.envs.{info.name}") for info in dgenv.envs.ENVS.values()]
 AGENTS = {"ieee37_2mt_v0": ["MT1", "MT2"], "ieee37_3mt_v0": ["MT1", "MT2", "MT3"],
-          "ieee37_mt_sofc_v0": ["MT1", "FC1"], "aens_v0": ["G_P", "G_S"]}
+          "ieee37_3mt_ends_v0": ["MT1", "MT2", "MT3"], "ieee37_mt_sofc_v0": ["MT1", "FC1"],
+          "aens_v0": ["G_P", "G_S"]}
 
 
 @pytest.fixture(autouse=True)

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from dgenv.envs import make_parallel
+from dgenv.envs import ENVS, ENVS_V1, make_parallel
 from dgenv.headroom import SEGMENTS, Space, decode, encode, run_headroom, seed_schedules
 from dgenv.policies.rules import Constant
 from dgenv.policy_benchmark import run_benchmark, run_policy_episode
@@ -163,8 +163,7 @@ def test_v1_oracle_and_levers_in_the_benchmark(tmp_path):
     assert fixed["cost"] != pytest.approx(got["cost"])          # the levers changed the episode
 
 
-TASKS = ("ieee37_2mt_v0", "ieee37_3mt_v0", "ieee37_mt_sofc_v0", "aens_v0",
-         "ieee37_2mt_v1", "ieee37_3mt_v1", "ieee37_mt_sofc_v1", "aens_v1")
+TASKS = tuple(info.name for infos in (ENVS, ENVS_V1) for info in infos.values())
 
 
 @pytest.mark.parametrize("task", TASKS)

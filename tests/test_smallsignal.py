@@ -355,7 +355,7 @@ def test_bad_input_names_the_field():
         ss.damping_for_pss("ieee37_3mt", ["MT1"], np.zeros((4, 3)), fields=("KS", "T1"))
     with pytest.raises(ValueError, match="^gens: no machine 'G9'"):
         ss.damping_for_pss("ieee37_3mt", ["G9"], np.ones((2, 1)), fields=("KS",))
-    with pytest.raises(ValueError, match="^gens: machine 'G1' has no IEEEST"):
+    with pytest.raises(ValueError, match="^gens: machine 'G1' has no stabiliser"):
         ss.damping_for_pss("wscc9", ["G1"], np.ones((2, 1)), fields=("KS",))
     with pytest.raises(ValueError, match="^fields: IEEEST has no field 'K'"):
         ss.damping_for_pss("ieee37_3mt", ["MT1"], np.ones((2, 1)), fields=("K",))
@@ -382,3 +382,14 @@ def test_cli_subcommand(tmp_path, capsys):
     assert len(out.read_text().splitlines()) == 31
     with pytest.raises(ValueError, match="^--band"):
         args.func(parser.parse_args(["eig", "wscc9", "--band", "3"]))
+
+
+def test_with_stabiliser_refuses_what_is_not_a_stabiliser():
+    with pytest.raises(ValueError, match="^model: 'SEXS' is not a stabiliser model"):
+        ss.with_stabiliser("wscc9", ["G1"], "SEXS")
+    with pytest.raises(ValueError, match="^fields: IEEEST has no field 'K'"):
+        ss.with_stabiliser("wscc9", ["G1"], K=1.0)
+    case = ss.with_stabiliser("wscc9", ["G1", "G2"], KS=2.0)
+    assert [r["avr"] for r in case.records("IEEEST")] == [r["idx"] for r in case.records("EXST1")][:2]
+    with pytest.raises(ValueError, match="^gens: machine 'G1' already has a stabiliser"):
+        ss.with_stabiliser(case, ["G1"])

@@ -88,6 +88,20 @@ CONFIGS = {
             "turbine (Tn = 0.16 MW).",
             "LFPI gains are Table 4.2 MT1/MT2/MT3 in bus order 6, 12, 15; kw = 1000 ki.",
         ]),
+    "ieee37_3mt_ends": dict(
+        title="IEEE 37-node feeder (balanced equivalent) with three 160 kW microturbines "
+              "at the lateral ends, buses 26, 31, 35",
+        mts=[("MT1", 26, 1, 0.16, 0.1246, "MT1"),
+             ("MT2", 31, 1, 0.16, 0.1246, "MT2"),
+             ("MT3", 35, 1, 0.16, 0.1246, "MT3")],
+        notes=[
+            "The ieee37_3mt machines, turbines, controllers and dispatch (124.6 kW each) moved "
+            "from buses 6, 12, 15 to the ends of three laterals, buses 26, 31 and 35: each MT "
+            "then feeds the substation through a long chain of lines (not a configuration of "
+            "the dissertation; a placement variant of its sections 4.2 and 4.4.2).",
+            "LFPI gains are Table 4.2 MT1/MT2/MT3 in bus order 26, 31, 35 (designed for "
+            "buses 6, 12, 15, not redesigned); kw = 1000 ki.",
+        ]),
     "ieee37_2mt": dict(
         title="IEEE 37-node feeder (balanced equivalent) with a 160 kW microturbine at bus 13 "
               "and a 240 kW microturbine at bus 36",

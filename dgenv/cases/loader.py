@@ -81,8 +81,8 @@ def list_cases() -> list:
 def load_case(case: Union[str, os.PathLike, dict], *, without: Iterable[str] = ()) -> Case:
     """Load and validate a case by shipped name, file path or dict.
 
-    ``without`` drops whole model sections (e.g. ``("LFPI", "ROWEN")`` for a constant-torque
-    variant that ANDES can reproduce); a remaining record that names a dropped device is an error.
+    ``without`` drops whole model sections (e.g. the LFPI and ROWEN sections, for a
+    constant-torque variant that ANDES can reproduce); a remaining record that names a dropped device is an error.
     """
     if isinstance(case, dict):
         data = copy.deepcopy(case)

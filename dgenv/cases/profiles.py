@@ -60,6 +60,7 @@ class CaseProfile:
     title: str                    #: the environments' title (module docstrings, ``EnvInfo.title``)
     env_module: str               #: PettingZoo module stem: ``dgenv.envs.<env_module>_v0`` / ``_v1``
     gym_name: str                 #: Gymnasium id stem: ``dgenv/<gym_name>-v0`` / ``-v1``
+    env_class: str                #: the v0 task's environment class (v1: the same with ``V1``)
     agents: tuple                 #: ``(agent id, controller model)`` of each DG agent, in order
     dgs: str                      #: what the DGs are (task docstrings, ``## Description``)
     where: str                    #: the dissertation's place for the case
@@ -89,6 +90,10 @@ class CaseProfile:
         if self.classifier_classes not in CLASSIFIER_CLASSES:
             raise ValueError(f"{self.case}: classifier_classes must be one of {CLASSIFIER_CLASSES}, "
                              f"got {self.classifier_classes!r}")
+
+    def env_class_name(self, version: int) -> str:
+        """The environment class name of task ``version`` (0 or 1)."""
+        return self.env_class + ("V1" if version == 1 else "")
 
     def env_name(self, version: int) -> str:
         """The PettingZoo module name of task ``version`` (0 or 1)."""
@@ -132,6 +137,7 @@ _FEEDER_OOD = ((0.6, 1.0, 1.0), (1.4, 1.0, 1.0), (1.0, 0.6, 1.0), (1.0, 1.0, 4.0
 PROFILES = {p.case: p for p in (
     CaseProfile(
         case="ieee37_2mt", env_module="ieee37_2mt", gym_name="IEEE37-2MT",
+        env_class="IEEE37TwoMTEnv",
         title="IEEE 37-node feeder, microturbines at buses 13 and 36 (section 4.4.1)",
         agents=(("MT1", "IEEEST"), ("MT2", "IEEEST")), dgs=f"each agent a {_MT}", where="section 4.4.1",
         # dissertation section 4.4.1
@@ -146,6 +152,7 @@ PROFILES = {p.case: p for p in (
     ),
     CaseProfile(
         case="ieee37_3mt", env_module="ieee37_3mt", gym_name="IEEE37-3MT",
+        env_class="IEEE37ThreeMTEnv",
         title="IEEE 37-node feeder, three microturbines at buses 6, 12, 15 (sections 4.2, 4.4.2, 4.5)",
         agents=(("MT1", "IEEEST"), ("MT2", "IEEEST"), ("MT3", "IEEEST")), dgs=f"each agent a {_MT}",
         where="sections 4.2, 4.4.2 and 4.5",
@@ -165,6 +172,7 @@ PROFILES = {p.case: p for p in (
     ),
     CaseProfile(
         case="ieee37_mt_sofc", env_module="ieee37_mt_sofc", gym_name="IEEE37-MT-SOFC",
+        env_class="IEEE37MTSOFCEnv",
         title="IEEE 37-node feeder, microturbine at bus 11 and fuel cell at bus 13 (section 4.3)",
         agents=(("MT1", "IEEEST"), ("FC1", "SOFC")),
         dgs=f"`MT1` a {_MT}, `FC1` a solid oxide fuel cell with its inverter (PI gains of its power "
@@ -182,6 +190,7 @@ PROFILES = {p.case: p for p in (
     ),
     CaseProfile(
         case="aens", env_module="aens", gym_name="AENS",
+        env_class="AENSEnv",
         title="All-electric naval ship, two gas-turbine generators (chapter 5)",
         agents=(("G_P", "IEEEST"), ("G_S", "IEEEST")),
         dgs="each agent a gas-turbine generator (ROWEN with Rowen's droop governor RGOV, SEXS, IEEEST); "
@@ -210,6 +219,23 @@ PROFILES = {p.case: p for p in (
         ood_in_range_points=(NOMINAL, (0.8, 0.9, 1.0), (1.1, 1.1, 1.0)),
         named_sets=("chapter-5",),
         sim_bench_line=(3, 4),
+    ),
+    CaseProfile(
+        case="ieee37_3mt_ends", env_module="ieee37_3mt_ends", gym_name="IEEE37-3MT-ENDS",
+        env_class="IEEE37ThreeMTEndsEnv",
+        title="IEEE 37-node feeder, three microturbines at the lateral ends, buses 26, 31, 35",
+        agents=(("MT1", "IEEEST"), ("MT2", "IEEEST"), ("MT3", "IEEEST")), dgs=f"each agent a {_MT}",
+        where="sections 4.2 and 4.4.2, with the microturbines moved to the ends of three laterals",
+        # the disturbances of section 4.4.2, for a comparison with ieee37_3mt
+        default_faults=(((1, 2), 0.1, 0.2), ((4, 5), 0.1, 0.2), ((8, 9), 0.1, 0.2)),
+        reward_scale=0.05,
+        k_v1=5, pss_v1="the v0 default table (no controller database for this case)",
+        classifier_classes="table-b1",
+        operating_points=_FEEDER_GRID,
+        ood_points=((0.6, 1.0, 1.0), (1.4, 1.0, 1.0), (1.0, 0.6, 1.0), (1.0, 1.25, 1.0), (1.0, 1.0, 4.0),
+                    (1.4, 1.2, 4.0)),
+        ood_in_range_points=(NOMINAL, (0.8, 0.8, 2.0), (1.2, 1.2, 3.0)),
+        speed_bench=False,
     ),
 )}
 

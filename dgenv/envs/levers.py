@@ -88,7 +88,7 @@ class LeverSpec:
     @property
     def has_cap(self) -> bool:
         """Whether a runback also lowers the model's fuel-demand ceiling (``PowerReference.ceiling``)."""
-        return models.spec(self.fuel_model).power_reference.ceiling
+        return models.spec(self.fuel_model).power_reference.ceiling is not None
 
 
 def _fuel_lever(system, g):
@@ -116,9 +116,11 @@ def _fuel_lever(system, g):
 
 
 def _vref_lever(system, g):
-    """``(model, family, column)`` of the voltage reference of machine slot ``g``."""
-    if system.mach[g, L.M_KIND] == L.MACH_SOFC:
-        return "SOFC", "mach", L.M_FC_VREF
+    """``(model, family, column)`` of the voltage reference of machine slot ``g``: the machine
+    model's own (a fuel cell's inverter) or its exciter's."""
+    machine = models.of_code("mach", int(system.mach[g, L.M_KIND]))
+    if "vref" in models.spec(machine).columns:
+        return machine, "mach", models.spec(machine).columns["vref"]
     etype = int(system.exc[g, L.E_TYPE])
     if etype:
         name = models.of_code("exc", etype)
@@ -149,15 +151,12 @@ def reference_rows(system, specs, machine_slots) -> tuple:
 
 
 def fuel_cap_rows(system, specs, machine_slots) -> tuple:
-    """``(slope, intercept, umin, umax)`` per agent: the LFPI's steady fuel demand for a power
-    reference ``p`` is ``slope * p + intercept`` (ROWEN at rated speed); zeros where the agent
-    has no LFPI."""
+    """``(slope, intercept, umin, umax)`` per agent: the steady fuel demand for a power reference
+    ``p`` is ``slope * p + intercept`` (the model's ``PowerReference.ceiling``: the LFPI on
+    ROWEN at rated speed); zeros where the agent's model has no fuel-demand ceiling."""
+    arrays = {"mach": system.mach, "exc": system.exc, "pss": system.pss, "gov": system.gov}
     out = np.zeros((4, len(specs)))
     for a, (s, g) in enumerate(zip(specs, machine_slots)):
-        if not s.has_cap:
-            continue
-        gov = system.gov[int(g)]
-        k = (gov[L.G_RW_C] / gov[L.G_RW_A] + gov[L.G_RW_KF]) / gov[L.G_RW_BF2]
-        out[:, a] = (k / gov[L.G_RW_K3], (-gov[L.G_RW_AF2] * k - gov[L.G_RW_K6]) / gov[L.G_RW_K3],
-                     gov[L.G_PI_UMIN], gov[L.G_PI_UMAX])
+        if s.has_cap:
+            out[:, a] = models.spec(s.fuel_model).power_reference.ceiling(arrays[s.fuel_family][int(g)])
     return tuple(out)

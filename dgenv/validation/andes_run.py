@@ -91,11 +91,12 @@ from typing import Any
 import numpy as np
 
 from dgenv.cases.andes_export import _export, as_dict, load_weights
+from dgenv.sim.models import by_group
 
 __all__ = ["run_andes", "run_andes_pflow"]
 
-_MACHINES = ("GENROU", "GENCLS")
-_SOURCES = ("GENROU", "GENCLS", "PV", "Slack")
+_MACHINES = by_group("synchronous")
+_SOURCES = _MACHINES + by_group("static_gen")
 
 
 class _Capture(logging.Handler):

@@ -95,14 +95,16 @@ class PowerReference:
     the path from the reference to the electrical power; ``floor``: ``row -> value``, the lowest
     reference the model can hold (the reference's unit), or None where the model has no limit of
     its own; ``active``: ``row -> bool``, whether the row uses the reference (None: always);
-    ``ceiling``: a runback also lowers the model's fuel-demand ceiling.
+    ``ceiling``: ``row -> (slope, intercept, umin, umax)`` where a runback also lowers the model's
+    fuel-demand ceiling: the steady fuel demand for a reference ``p`` is ``slope * p +
+    intercept``, within ``[umin, umax]`` (None: no ceiling).
     """
 
     column: int
     lags: Callable
     floor: Optional[Callable] = None
     active: Optional[Callable] = None
-    ceiling: bool = False
+    ceiling: Optional[Callable] = None
 
 
 @dataclass(frozen=True)

@@ -94,8 +94,16 @@ SPEC = ModelSpec(
     # the power set point; the lowest: ROWEN's steady power at fuel demand umin; ROWEN's power lags
     power_reference=PowerReference(L.G_PI_PREF, lags=lambda g: rowen.rowen_power_lags(g),
                                    floor=lambda g: _umin_power(g),
-                                   active=lambda g: bool(g[L.G_PI_ON] > 0), ceiling=True),
+                                   active=lambda g: bool(g[L.G_PI_ON] > 0), ceiling=lambda g: _fuel_ceiling(g)),
 )
+
+
+def _fuel_ceiling(gov) -> tuple:
+    """``(slope, intercept, umin, umax)``: ROWEN's steady fuel demand at rated speed for a power
+    set point ``p`` is ``slope * p + intercept``; the PI's output limits."""
+    k = (gov[L.G_RW_C] / gov[L.G_RW_A] + gov[L.G_RW_KF]) / gov[L.G_RW_BF2]
+    return (float(k / gov[L.G_RW_K3]), float((-gov[L.G_RW_AF2] * k - gov[L.G_RW_K6]) / gov[L.G_RW_K3]),
+            float(gov[L.G_PI_UMIN]), float(gov[L.G_PI_UMAX]))
 
 
 def _umin_power(gov) -> float:
