@@ -201,17 +201,27 @@ def source() -> str:
     return "\n".join(head + ["", ""] + body)
 
 
+def _write(folder: str, path: str, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (two processes may write the same file at once)."""
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
 def _load():
     text = source()
-    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    folder = nb.config.CACHE_DIR
-    path = os.path.join(folder, f"device_dispatch_{digest}.py")
+    name = f"device_dispatch_{hashlib.sha256(text.encode()).hexdigest()[:16]}.py"
+    path = os.path.join(nb.config.CACHE_DIR, name)
     if not os.path.isfile(path):
-        os.makedirs(folder, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
+        try:
+            _write(nb.config.CACHE_DIR, path, text)
+        except OSError:
+            # a cache directory that cannot be written: numba cannot cache there either; the
+            # dispatch goes to a private temporary directory, compiled afresh by each process
+            path = os.path.join(tempfile.mkdtemp(prefix="dgenv-dispatch-"), name)
+            _write(os.path.dirname(path), path, text)
     spec = importlib.util.spec_from_file_location(_MODULE, path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[_MODULE] = mod
