@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from dgenv.metrics import verdict
-from dgenv.sim import layout as L
 from dgenv.sim.engine import Simulator
 from dgenv.sim.events import LoadStep, line_fault
+from dgenv.sim.models import rowen
 
 
 def test_droop_governors_settle_the_frequency_after_a_load_step(cases):
@@ -21,7 +21,7 @@ def test_droop_governors_settle_the_frequency_after_a_load_step(cases):
     # static characteristic of governor + Rowen turbine, per unit speed drop d (turbine pu):
     # dTm/dd = bf2*K3*W - bf2*(K6 + K3*Fd0) + cf2 (the droop, the fuel pump's speed factor and
     # f2's speed term); both 59 kW turbines share the load step
-    fd0 = sim.gov[0, 0, L.G_RW_FD0]
+    fd0 = sim.gov[0, 0, rowen.C_FD0]
     stiff = 1.3 * 0.77 * 10.0 - 1.3 * (0.23 + 0.77 * fd0) + 0.5
     dp_mw = float(np.sum(tr.pe[0, -1, :2] - sys_.pe0[:2])) * case.mva
     expected = dp_mw / (2 * 0.059 * stiff)

@@ -7,6 +7,7 @@ from dgenv.cases import list_cases
 from dgenv.sim import layout as L
 from dgenv.sim.engine import Simulator
 from dgenv.sim.events import Fault, GenSwitch, LineSwitch, LoadStep, line_fault
+from dgenv.sim.models import lfpi, sexs
 
 
 @pytest.mark.parametrize("name", list_cases())
@@ -218,7 +219,7 @@ def test_default_step_follows_the_models(cases):
     sim = Simulator(cases("ieee37_3mt"), record="none")
     assert sim.dt == 0.005                       # the LFPI anti-windup (kw = 858 1/s) sets no bound
     system = sim.system
-    system.exc[:, L.E_SEXS_TE] = 0.0004          # a much faster exciter asks for a smaller step
+    system.exc[:, sexs.C_TE] = 0.0004          # a much faster exciter asks for a smaller step
     assert choose_step(system) == 0.0005
 
 
@@ -283,7 +284,7 @@ def test_saturated_lfpi_at_5ms_tracks_a_small_step_run(cases):
         runs[dt] = (sim.trajectory(), xi_max, sim.status[0])
     (fine, xi_fine, st_fine), (coarse, _, st_coarse) = runs[0.00025], runs[0.005]
     assert st_fine == st_coarse == 0
-    assert xi_fine > sim.gov[0, 2, L.G_PI_UMAX] + 0.3            # the PI integrator was deep in saturation
+    assert xi_fine > sim.gov[0, 2, lfpi.C_UMAX] + 0.3            # the PI integrator was deep in saturation
     assert np.degrees(np.abs(coarse.delta - fine.delta)).max() < 0.3
     assert np.abs(coarse.omega - fine.omega).max() < 1e-4
 
@@ -295,7 +296,7 @@ def test_a_tripped_microturbine_holds_its_speed_in_speed_mode(cases):
     sim.set_online("MT1", False)
     tr = sim.run(90.0)
     w = tr.omega[0, :, 0]
-    wslip = sim.gov[0, 0, L.G_PI_WSLIP]
+    wslip = sim.gov[0, 0, lfpi.C_WSLIP]
     assert sim.status[0] == 0 and 1.05 < w.max() < 1.2          # a full-load rejection, then braked
     assert abs(w[-1] - (1.0 + wslip)) < 5e-4                    # isochronous on its reference
     assert abs(tr.omega[0, -1, 1] - 1.0) < 1e-4                 # the grid-connected units are unmoved

@@ -286,7 +286,7 @@ def test_engine_support_for_the_environments():
     assert sim.trajectory().t[-1] == pytest.approx(0.5)                   # keep=False: not in the history
     sim.reset([1, 2])
     assert sim.t == pytest.approx(0.6) and (sim.status == 0).all()
-    assert sim.get_param("IEEEST", "PSS_MT1", "KS")[2] == system.pss[0, L.P_KS]
+    assert sim.get_param("IEEEST", "PSS_MT1", "KS")[2] == system.pss[0, L.COLUMNS["IEEEST"]["KS"]]
     assert np.array_equal(sim.x[2], system.x0) and not np.array_equal(sim.x[0], system.x0)
 
 

@@ -8,6 +8,7 @@ from dgenv.envs import aens_v1, ieee37_3mt_v0, ieee37_3mt_v1
 from dgenv.envs.levers import FD_MARGIN
 from dgenv.scenarios import Scenario, fault
 from dgenv.sim import layout as L
+from dgenv.sim.models import lfpi, rowen, sexs
 
 FAR = Scenario("far", "ieee37_3mt", (fault(8, 9, 0.1, 0.15, "keep"),))
 QUIET = Scenario("quiet", "ieee37_3mt", ())
@@ -27,14 +28,14 @@ def _run(env, scenario, act_for, probe):
 def _mech_tn(sim, g):
     """ROWEN mechanical torque of slot ``g`` (pu of the turbine rating)."""
     gp, x = sim.gov[0, g], sim.x[0, g]
-    return gp[L.G_RW_AF2] + gp[L.G_RW_BF2] * x[L.X_GOV + 3] + gp[L.G_RW_CF2] * (1.0 - x[L.X_OMEGA])
+    return gp[rowen.C_AF2] + gp[rowen.C_BF2] * x[L.X_GOV + 3] + gp[rowen.C_CF2] * (1.0 - x[L.X_OMEGA])
 
 
 def test_fuel_runback_lowers_the_mechanical_power_within_the_rate_and_stops_at_the_floor():
     env = ieee37_3mt_v1.parallel_env()
     rec = _run(env, FAR, lambda k, a: np.array([0, 5 if (k == 0 and a == "MT1") else 0, 0, 0]),
-               lambda c, s: (s.gov[0, 0, L.G_PI_PREF], s.gov[0, 0, L.G_PI_UMAX], _mech_tn(s, 0),
-                             s.gov[0, 1, L.G_PI_PREF]))
+               lambda c, s: (s.gov[0, 0, lfpi.C_PREF], s.gov[0, 0, lfpi.C_UMAX], _mech_tn(s, 0),
+                             s.gov[0, 1, lfpi.C_PREF]))
     core = env.core
     ref, cap, pm, other = (np.array(v) for v in zip(*rec))
     ref0, floor, rate, T = core.ref0[0, 0], core.floor[0, 0], core.rate[0], core.cfg.control_interval
@@ -53,9 +54,9 @@ def test_fuel_runback_lowers_the_mechanical_power_within_the_rate_and_stops_at_t
 def test_fuel_hold_keeps_the_case_references():
     env = ieee37_3mt_v1.parallel_env()
     rec = _run(env, FAR, lambda k, a: np.zeros(4, int),
-               lambda c, s: (s.gov[0, :3, L.G_PI_PREF].copy(), s.gov[0, :3, L.G_PI_UMAX].copy()))
+               lambda c, s: (s.gov[0, :3, lfpi.C_PREF].copy(), s.gov[0, :3, lfpi.C_UMAX].copy()))
     sys0 = env.core.system0
-    assert all(np.array_equal(r, sys0.gov[:3, L.G_PI_PREF]) and np.array_equal(u, sys0.gov[:3, L.G_PI_UMAX])
+    assert all(np.array_equal(r, sys0.gov[:3, lfpi.C_PREF]) and np.array_equal(u, sys0.gov[:3, lfpi.C_UMAX])
                for r, u in rec)
 
 
@@ -68,7 +69,7 @@ def test_vref_raise_forces_the_field_up_to_the_exciter_ceiling():
     held, sys0 = field(0)
     small, _ = field(2)                                          # +0.05 pu
     full, _ = field(4)                                           # +0.15 pu
-    emax, vf0 = sys0.exc[0, L.E_SEXS_EMAX], sys0.x0[0, L.X_EXC + 1]
+    emax, vf0 = sys0.exc[0, sexs.C_EMAX], sys0.x0[0, L.X_EXC + 1]
     assert full[:, 0].max() == pytest.approx(emax, abs=1e-9) and (full[:, 0] <= emax + 1e-9).all()
     assert (full[-10:, 0] >= emax - 1e-9).all()                  # held at the ceiling, not passed
     assert held[:, 0] == pytest.approx(np.full(len(held), vf0), abs=1e-6)   # hold: nothing moves
@@ -144,7 +145,7 @@ def test_ship_runback_moves_the_governor_reference_and_the_other_generator_picks
     quiet = Scenario("quiet", "aens", ())
     env = aens_v1.parallel_env(horizon=2.0)
     rec = _run(env, quiet, lambda k, a: np.array([0, 5 if (k == 0 and a == "G_P") else 0, 0, 0]),
-               lambda c, s: (s.gov[0, 0, L.G_RW_FD0], c.win[0, :, 2, -1].copy()))
+               lambda c, s: (s.gov[0, 0, rowen.C_FD0], c.win[0, :, 2, -1].copy()))
     fd0, pe = np.array([r[0] for r in rec]), np.array([r[1] for r in rec])
     core = env.core
     assert core.specs[0].fuel_model == "RGOV" and core.floor[0, 0] == 0.0

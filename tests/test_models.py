@@ -7,9 +7,38 @@ import numpy as np
 import pytest
 
 from dgenv.cases import load_case
+from dgenv.sim import layout as L
 from dgenv.sim.engine import Simulator
 from dgenv.sim.events import Fault, LoadStep
+from dgenv.sim.models import exst1, gast, genrou, ieeest, lfpi, motor3, rgov, rowen, sexs, sofc, tgov1
 from dgenv.sim.models.ieeest import from_ks_gamma_sigma
+
+
+def _own_columns(mod) -> list:
+    """The values of a model module's own column constants (its ``C_*`` names)."""
+    return [v for k, v in vars(mod).items() if k.startswith("C_")]
+
+
+def test_model_columns_apart_from_the_common_ones():
+    """Each model's own columns lie inside its family's row, apart from the family's common columns
+    (``layout``) and from each other; the models that share a ROWEN governor row (ROWEN, LFPI,
+    RGOV) use different columns, and the SOFC's own states follow the machine's delta and omega."""
+    common = {"mach": {L.M_M, L.M_D, L.M_RA, L.M_XD, L.M_XQ, L.M_XD1, L.M_XQ1, L.M_XD2, L.M_TD10, L.M_TQ10,
+                       L.M_TD20, L.M_TQ20, L.M_FN, L.M_GD1, L.M_GQ1, L.M_ISROU, L.M_YNR, L.M_YNI, L.M_KIND},
+              "exc": {L.E_TYPE, L.E_VREF, L.E_VF0}, "pss": set(), "gov": {L.G_TYPE, L.G_TM0, L.G_KT}}
+    width = {"mach": L.N_MACH, "exc": L.N_EXC, "pss": L.N_PSS, "gov": L.N_GOV}
+    for mod in (genrou, motor3, sofc, sexs, exst1, ieeest, gast, tgov1, rowen, lfpi, rgov):
+        family = mod.SPEC.family
+        cols = _own_columns(mod)
+        assert cols and len(set(cols)) == len(cols), mod.SPEC.name
+        assert all(0 <= c < width[family] for c in cols), mod.SPEC.name
+        assert not set(cols) & common[family], mod.SPEC.name
+    shared = [set(_own_columns(m)) for m in (rowen, lfpi, rgov)]
+    assert sum(map(len, shared)) == len(set.union(*shared))
+    assert rgov.SPEC.columns["Fd0"] == rowen.C_FD0 and lfpi.SPEC.power_reference.column == lfpi.C_PREF
+    states = [v for k, v in vars(sofc).items() if k.startswith("X_")]
+    assert sorted(states) == list(range(L.X_OMEGA + 1, L.X_OMEGA + 1 + len(states)))
+    assert max(states) < L.NSTATE
 
 
 @pytest.mark.parametrize("gamma, sigma", [(4.0, 10.0), (9.0, 3.0), (0.5, 6.0)])

@@ -20,6 +20,7 @@ from dgenv.cases.andes_export import export_maps, to_andes  # noqa: E402
 from dgenv.sim import layout as L  # noqa: E402
 from dgenv.sim.engine import Simulator  # noqa: E402
 from dgenv.sim.events import Fault  # noqa: E402
+from dgenv.sim.models import motor3  # noqa: E402
 from dgenv.validation.andes_run import run_andes, run_andes_pflow  # noqa: E402
 from dgenv.validation.compare import compare  # noqa: E402
 
@@ -111,7 +112,7 @@ def test_export_reproduces_the_scaled_load_torque_and_the_operating_point():
     sim = Simulator(case, record="none")
     row = sim.system.mach[sim.system.gen_slot["IM2"]]
     s = np.linspace(0.0, 1.0, 11)
-    ours = row[L.M_TLA] + row[L.M_TLB] * s + row[L.M_TLC] * s * s
+    ours = row[motor3.C_TLA] + row[motor3.C_TLB] * s + row[motor3.C_TLC] * s * s
     andes_tm = (m["c1"] + m["c2"] + m["c3"]) - (m["c2"] + 2 * m["c3"]) * s + m["c2"] * s * s
     assert np.allclose(andes_tm, ours, rtol=0, atol=1e-12)
     info = export_maps(case)["motors"]["IM2"]

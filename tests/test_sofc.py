@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from dgenv.sim import layout as L
 from dgenv.sim.engine import Simulator
 from dgenv.sim.events import Fault, GenSwitch
+from dgenv.sim.models import sofc
 from dgenv.sim.models.sofc import F_KMOL, R_KMOL
 
 
@@ -19,26 +19,26 @@ def _sim(cases, **kw):
 def test_steady_stack_is_the_nernst_operating_point(cases):
     sim, g = _sim(cases)
     x, mp = sim.x[0, g], sim.mach[0, g]
-    kr = mp[L.M_FC_N0] / (4 * F_KMOL)
-    i = x[L.FC_I]
-    assert x[L.FC_QH2] / (2 * kr * i) == pytest.approx(1 / mp[L.M_FC_UOPT], rel=1e-12)   # utilisation
-    vfc = mp[L.M_FC_N0] * (mp[L.M_FC_E0] + R_KMOL * mp[L.M_FC_T] / (2 * F_KMOL) * math.log(
-        x[L.FC_PH2] * math.sqrt(x[L.FC_PO2]) / x[L.FC_PH2O])) - mp[L.M_FC_R] * i
-    assert vfc * i == pytest.approx(sim.system.pe0[g] * mp[L.M_FC_PBASE], rel=1e-9)      # 100 kW
+    kr = mp[sofc.C_N0] / (4 * F_KMOL)
+    i = x[sofc.X_I]
+    assert x[sofc.X_QH2] / (2 * kr * i) == pytest.approx(1 / mp[sofc.C_UOPT], rel=1e-12)   # utilisation
+    vfc = mp[sofc.C_N0] * (mp[sofc.C_E0] + R_KMOL * mp[sofc.C_T] / (2 * F_KMOL) * math.log(
+        x[sofc.X_PH2] * math.sqrt(x[sofc.X_PO2]) / x[sofc.X_PH2O])) - mp[sofc.C_R] * i
+    assert vfc * i == pytest.approx(sim.system.pe0[g] * mp[sofc.C_PBASE], rel=1e-9)      # 100 kW
     assert 250 < vfc < 400 and 250 < i < 400
 
 
 def test_power_set_point_is_followed_within_the_utilisation_limits(cases):
     sim, g = _sim(cases, record="gens", record_every=4)
     p0 = sim.system.pe0[g]
-    kr = sim.mach[0, g, L.M_FC_KR]
-    umin, umax = sim.mach[0, g, L.M_FC_UMIN], sim.mach[0, g, L.M_FC_UMAX]
+    kr = sim.mach[0, g, sofc.C_KR]
+    umin, umax = sim.mach[0, g, sofc.C_UMIN], sim.mach[0, g, sofc.C_UMAX]
 
     def run(seconds):
         util = []
         for _ in range(int(round(seconds / 0.1))):
             sim.advance(0.1)
-            util.append(2 * kr * sim.x[0, g, L.FC_I] / sim.x[0, g, L.FC_QH2])
+            util.append(2 * kr * sim.x[0, g, sofc.X_I] / sim.x[0, g, sofc.X_QH2])
         return np.array(util)
 
     sim.set_param("SOFC", "FC1", "pref", 0.3 * p0)
@@ -54,7 +54,7 @@ def test_power_set_point_is_followed_within_the_utilisation_limits(cases):
     assert util.max() <= umax + 1e-9 and util.min() < umin
     # on the way up the reference is held at the maximum utilisation: the power follows the
     # set point only as fast as the fuel processor (Tf = 5 s) delivers hydrogen
-    assert up.max() > 0.5 * (umax + sim.mach[0, g, L.M_FC_UOPT])
+    assert up.max() > 0.5 * (umax + sim.mach[0, g, sofc.C_UOPT])
     pe = sim.trajectory().pe[0, :, g]
     t = sim.trajectory().t
     assert pe[np.searchsorted(t, 62.0)] < 0.6 * p0 and pe[np.searchsorted(t, 80.0)] > 0.98 * p0

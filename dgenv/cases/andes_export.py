@@ -225,7 +225,7 @@ def _motor_point(c, pf, model: str, rec: dict) -> dict:
     vdq = 1j * v
     vd, vq = vdq.real, vdq.imag
     id_, iq = np.linalg.solve([[rs, -x1], [x1, rs]], [vd - e1d, vq - e1q])
-    a, b, cc = row[L.M_TLA], row[L.M_TLB], row[L.M_TLC]
+    a, b, cc = row[mod.C_TLA], row[mod.C_TLB], row[mod.C_TLC]
     return dict(
         model=model, rec=dict(rec), pq=pq, v=v, q_motor=float(q), q_rest=float(pq["q0"] - q),
         tl=(float(a), float(b), float(cc)), slip=float(s0), e1d=float(e1d), e1q=float(e1q),

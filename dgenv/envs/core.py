@@ -570,11 +570,11 @@ class EpisodeCore:
             g = self.machine_slots[a]
             if self.model[a] == "IEEEST":
                 p = sim.pss[bs, g]
-                t1, t2 = p[:, L.P_T1], p[:, L.P_T2]
+                t1, t2 = p[:, _IEEEST["T1"]], p[:, _IEEEST["T2"]]
                 with np.errstate(divide="ignore", invalid="ignore"):
                     gamma = np.where(t2 > 0, t1 / t2, 1.0)
                     sigma = np.where(t1 * t2 > 0, 1.0 / np.sqrt(t1 * t2), self.hi[a, 2])
-                v = np.stack([p[:, L.P_KS] * p[:, L.P_ON], gamma, sigma], axis=1)
+                v = np.stack([p[:, _IEEEST["KS"]] * p[:, _IEEEST["u"]], gamma, sigma], axis=1)
             else:
                 v = sim.mach[bs, g][:, _SOFC_COLS]
             k = v.shape[1]
@@ -843,7 +843,8 @@ _ENVELOPE = envelope()
 _VERDICTS = {kernels.V_RUNNING: VERDICT_RUNNING, kernels.V_STABLE: VERDICT_STABLE, kernels.V_LOS: VERDICT_LOS,
              kernels.V_COLLAPSE: VERDICT_COLLAPSE, kernels.V_DIVERGED: VERDICT_DIVERGED,
              kernels.V_ALL_OFF: VERDICT_ALL_OFF, kernels.V_FREQ: VERDICT_FREQ}
-_PSS3_COLS = [L.P_T1, L.P_T2, L.P_T3, L.P_T4, L.P_KS, L.P_ON]
+_IEEEST = L.COLUMNS["IEEEST"]
+_PSS3_COLS = [_IEEEST[f] for f in ("T1", "T2", "T3", "T4", "KS", "u")]
 
 
 def _machine_model(case, gid) -> str:

@@ -86,7 +86,8 @@ class EpisodeCoreV1(EpisodeCore):
         self._col_f = np.array([s.fuel_col for s in self.specs], dtype=i64)
         self._fam_v = np.array([_FAMILY[s.vref_family] for s in self.specs], dtype=i64)
         self._col_v = np.array([s.vref_col for s in self.specs], dtype=i64)
-        self._cap_col = np.array([L.G_PI_UMAX if s.has_cap else -1 for s in self.specs], dtype=i64)
+        cap = L.COLUMNS["LFPI"]["umax"]
+        self._cap_col = np.array([cap if s.has_cap else -1 for s in self.specs], dtype=i64)
         self._slots = self.machine_slots.astype(i64)
         self._levels = np.array(FUEL_LEVELS, dtype=float)
         self._offsets = np.array(VREF_OFFSETS, dtype=float)

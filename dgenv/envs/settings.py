@@ -145,17 +145,17 @@ def agent_controllers(system) -> dict:
 
 
 def _check_pss_row(agent, name, row):
-    p = row
+    p, c = row, L.COLUMNS["IEEEST"]
     bad = None
-    if p[L.P_T6] <= 0:
+    if p[c["T6"]] <= 0:
         bad = "T6 must be > 0"
-    elif min(p[L.P_T1], p[L.P_T2], p[L.P_T3], p[L.P_T4], p[L.P_T5]) < 0:
+    elif min(p[c["T1"]], p[c["T2"]], p[c["T3"]], p[c["T4"]], p[c["T5"]]) < 0:
         bad = "time constants must be >= 0"
-    elif (p[L.P_T2] == 0 and p[L.P_T1] != 0) or (p[L.P_T4] == 0 and p[L.P_T3] != 0):
+    elif (p[c["T2"]] == 0 and p[c["T1"]] != 0) or (p[c["T4"]] == 0 and p[c["T3"]] != 0):
         bad = "a lead-lag with zero lag time constant needs a zero lead time constant"
-    elif p[L.P_LSMIN] >= p[L.P_LSMAX]:
+    elif p[c["LSMIN"]] >= p[c["LSMAX"]]:
         bad = "LSMIN must be < LSMAX"
-    elif p[L.P_ON] not in (0.0, 1.0):
+    elif p[c["u"]] not in (0.0, 1.0):
         bad = "u must be 0 or 1"
     elif not np.all(np.isfinite(p)):
         bad = "values must be finite"
@@ -171,7 +171,7 @@ def _pss_row(base_row, fields: dict, agent, name) -> tuple:
         if len(three) != 3:
             raise ValueError(f"settings[{agent!r}][{name!r}]: the three-parameter form needs Ks, gamma and sigma, "
                              f"got {sorted(three)}")
-        tw = fields.pop("TW", row[L.P_T6])
+        tw = fields.pop("TW", row[L.COLUMNS["IEEEST"]["T6"]])
         for f, v in from_ks_gamma_sigma(three["Ks"], three["gamma"], three["sigma"], tw).items():
             fields.setdefault(f, v)
         fields.setdefault("u", 1.0)

@@ -23,6 +23,7 @@ from ..cases import load_case
 from ..sim import layout as L
 from ..sim.engine import Simulator
 from ..sim.events import LoadStep
+from ..sim.models import rowen
 from .common import md_table, progress, write_csv, write_json, write_text
 
 MTS = ("MT1", "MT2", "MT3")
@@ -59,9 +60,9 @@ def _substation_kw(traj, system) -> np.ndarray:
 
 def _open_loop_fuel(gov_row: np.ndarray, p_turbine: float) -> float:
     """Fuel demand that holds ``p_turbine`` (pu of Tn) at rated speed on the Rowen curve."""
-    w2 = (p_turbine - gov_row[L.G_RW_AF2]) / gov_row[L.G_RW_BF2]
-    wc = gov_row[L.G_RW_C] * w2 / gov_row[L.G_RW_A]
-    return (wc + gov_row[L.G_RW_KF] * w2 - gov_row[L.G_RW_K6]) / gov_row[L.G_RW_K3]
+    w2 = (p_turbine - gov_row[rowen.C_AF2]) / gov_row[rowen.C_BF2]
+    wc = gov_row[rowen.C_C] * w2 / gov_row[rowen.C_A]
+    return (wc + gov_row[rowen.C_KF] * w2 - gov_row[rowen.C_K6]) / gov_row[rowen.C_K3]
 
 
 def _run_case1(closed: bool):

@@ -22,9 +22,9 @@ import numpy as np
 
 from ..cases import load_case
 from ..metrics import verdict
-from ..sim import layout as L
 from ..sim.engine import Simulator
 from ..sim.events import GenSwitch, line_fault
+from ..sim.models import sofc
 from .common import SimulatedTime, md_table, write_csv, write_json, write_text
 
 FAULTS = {"near bus 4": (4, 5, 0.10, 0.12), "near bus 30": (30, 31, 0.10, 0.15)}
@@ -76,7 +76,7 @@ def run(out_dir: str) -> dict:
         ok = np.isfinite(tr.delta[b, :, g_mt])
         swing = float(np.degrees(np.ptp(tr.delta[b, ok, g_mt]))) if ok.any() else float("nan")
         pe_fc = tr.pe[b, :, g_fc] * sys_.mva * 1000
-        i_fc = float(sim.x[b, g_fc, L.FC_I])
+        i_fc = float(sim.x[b, g_fc, sofc.X_I])
         res = {"fault": fault, "mode": mode, "condition": cond, "verdict": v["verdict"],
                "mt_angle_swing_deg": swing, "fc_kw_end": float(pe_fc[-1]),
                "fc_kw_peak": float(np.nanmax(np.abs(pe_fc))), "fc_stack_current_end_a": i_fc}

@@ -1,59 +1,46 @@
-"""Column layout of the batched parameter and state arrays.
+"""Column layout of the batched parameter and state arrays: what each family has in common.
 
 Every machine slot ``g`` of a scenario ``b`` owns one row in each of the parameter arrays
 (``mach[b, g, :]``, ``exc[b, g, :]``, ``pss[b, g, :]``, ``gov[b, g, :]``) and ``NSTATE``
-consecutive states ``x[b, g, :]``. The constants below name the columns; the compiled
-kernels use them as compile-time constants; each model's declaration
-(``dgenv.sim.models``) names the columns of its settable fields for ``Simulator.set_param``.
-Quantities are per unit on the system base unless stated.
+consecutive states ``x[b, g, :]``. This module names the row widths and the columns every model
+of a family shares (the type code, references, the machine quantities the network interface
+reads); the compiled kernels use them as compile-time constants. Each device model names its own
+columns, after its family's common ones, in its module (``dgenv.sim.models.<model>``, e.g.
+``tgov1.C_R``), and its declaration names the columns of its settable fields (``COLUMNS`` below,
+used by ``Simulator.set_param``). Quantities are per unit on the system base unless stated.
+
+A ROWEN governor row also holds the columns of the LFPI or RGOV that drives it, so the columns
+of these three models do not overlap; the comments below say which columns each model uses.
 """
 
-# ---- machine parameters (GENROU / GENCLS, converted to the system base) ----
-M_M, M_D, M_RA, M_XL, M_XD, M_XQ, M_XD1, M_XQ1, M_XD2 = 0, 1, 2, 3, 4, 5, 6, 7, 8
+# ---- machine parameters, converted to the system base ----
+# Common to the machine models that run on the GENROU kernel (GENROU, GENCLS) and to the
+# induction motor (Motor3: ra = rs, xd = x0 open-circuit reactance, xd2 = x1 transient reactance,
+# Td10 = T10); an SOFC fills M_M, M_XD2 (its coupling reactance), M_FN, M_YNR, M_YNI and M_KIND.
+# Columns 3, 16 and 17 (leakage reactance, subtransient coefficients gd2, gq2) are GENROU's own.
+M_M, M_D, M_RA, M_XD, M_XQ, M_XD1, M_XQ1, M_XD2 = 0, 1, 2, 4, 5, 6, 7, 8
 M_TD10, M_TQ10, M_TD20, M_TQ20, M_FN = 9, 10, 11, 12, 13
-M_GD1, M_GQ1, M_GD2, M_GQ2, M_ISROU = 14, 15, 16, 17, 18
+M_GD1, M_GQ1, M_ISROU = 14, 15, 18      # gd1, gq1 (1 where xd2 = xd1); M_ISROU 1: the flux states move
 M_YNR, M_YNI = 19, 20                   # Norton admittance 1/(ra + j*xd2), derived
 M_KIND = 21                             # the machine model's type code (MACH_<model>)
-M_TLA, M_TLB, M_TLC = 22, 23, 24        # motor load torque a + b*slip + c*slip^2 (system base)
-# solid oxide fuel cell with its power conditioning unit (SOFC kind; models/sofc.py)
-M_FC_N0, M_FC_T, M_FC_E0, M_FC_R, M_FC_KR = 25, 26, 27, 28, 29
-M_FC_KH2, M_FC_KH2O, M_FC_KO2, M_FC_TH2, M_FC_TH2O, M_FC_TO2, M_FC_RHO = 30, 31, 32, 33, 34, 35, 36
-M_FC_TE, M_FC_TF, M_FC_UMAX, M_FC_UMIN, M_FC_UOPT = 37, 38, 39, 40, 41
-M_FC_KPP, M_FC_KIP, M_FC_KPV, M_FC_KIV, M_FC_TM, M_FC_MMIN, M_FC_MMAX = 42, 43, 44, 45, 46, 47, 48
-M_FC_KV, M_FC_PREF, M_FC_VREF, M_FC_PBASE = 49, 50, 51, 52
-N_MACH = 53
-# SOFC slot states: X_DELTA = power-PI integral (inverter angle, rad), X_OMEGA = 1 (fixed),
-# then modulation-PI integral, filtered P and V, stack current (A), hydrogen inflow (kmol/s),
-# partial pressures of H2, O2, H2O (atm).
-FC_XIV, FC_PM, FC_VM, FC_I, FC_QH2, FC_PH2, FC_PO2, FC_PH2O = 2, 3, 4, 5, 6, 7, 8, 9
-# An induction motor (Motor3) occupies a machine slot: ra = rs, xd = x0 (open-circuit
-# reactance), xd2 = x1 (transient reactance), Td10 = T10, X_OMEGA = rotor speed 1 - slip,
-# X_E1D / X_E1Q = the transient EMF; delta stays 0 (the motor frame is the network frame).
+N_MACH = 53                             # 22-24: Motor3's own columns, 25-52: the SOFC's
+# A machine slot's states: X_DELTA, X_OMEGA, ... below; an induction motor (Motor3) keeps
+# X_OMEGA = rotor speed 1 - slip and X_E1D / X_E1Q = the transient EMF, with delta 0 (the motor
+# frame is the network frame); an SOFC names its own states (sofc.X_*).
 
-# ---- exciter parameters: type code (models.REGISTRY assigns it), reference, then per-model fields ----
+# ---- exciter parameters: type code (models.REGISTRY assigns it), reference, initial field voltage ----
 E_TYPE, E_VREF, E_VF0 = 0, 1, 2
-E_SEXS_TATB, E_SEXS_TB, E_SEXS_K, E_SEXS_TE, E_SEXS_EMIN, E_SEXS_EMAX = 3, 4, 5, 6, 7, 8
-E_ST1_TR, E_ST1_VIMAX, E_ST1_VIMIN, E_ST1_TC, E_ST1_TB, E_ST1_KA = 9, 10, 11, 12, 13, 14
-E_ST1_TA, E_ST1_VRMAX, E_ST1_VRMIN, E_ST1_KC, E_ST1_KF, E_ST1_TF = 15, 16, 17, 18, 19, 20
-N_EXC = 21
+N_EXC = 21                              # 3-8: SEXS's own columns, 9-20: EXST1's
 EXC_NONE = 0                            # no exciter: constant field voltage
 
-# ---- stabiliser parameters (IEEEST, speed input, no filter) ----
-P_ON, P_T1, P_T2, P_T3, P_T4, P_T5, P_T6, P_KS = 0, 1, 2, 3, 4, 5, 6, 7
-P_LSMAX, P_LSMIN, P_VCU, P_VCL = 8, 9, 10, 11
+# ---- stabiliser parameters: the row is the model's own (IEEEST, ieeest.C_*) ----
 N_PSS = 12
 
 # ---- turbine-governor parameters: type code, torque conversion, then per-model fields ----
 G_TYPE, G_TM0, G_KT = 0, 1, 2          # G_TM0: constant torque (system base) when no governor;
 #                                        G_KT: Tn / Sb, turbine-to-system base factor
-G_GAST_R, G_GAST_VMAX, G_GAST_VMIN, G_GAST_KT, G_GAST_AT = 3, 4, 5, 6, 7
-G_GAST_T1, G_GAST_T2, G_GAST_T3, G_GAST_DT, G_GAST_PREF = 8, 9, 10, 11, 12
-G_RW_K6, G_RW_K3, G_RW_A, G_RW_B, G_RW_C, G_RW_TF, G_RW_KF = 13, 14, 15, 16, 17, 18, 19
-G_RW_ECR, G_RW_TCD, G_RW_AF2, G_RW_BF2, G_RW_CF2, G_RW_FD0 = 20, 21, 22, 23, 24, 25
-G_PI_ON, G_PI_KP, G_PI_KI, G_PI_KW, G_PI_UMIN, G_PI_UMAX, G_PI_PREF = 26, 27, 28, 29, 30, 31, 32
-G_RG_ON, G_RG_W, G_RG_X, G_RG_Y, G_RG_Z, G_RG_FMIN, G_RG_FMAX = 33, 34, 35, 36, 37, 38, 39
-G_PI_WS, G_PI_WTI, G_PI_WSLIP = 40, 41, 42     # LFPI speed mode while the unit is disconnected
-N_GOV = 43
+N_GOV = 43                              # 3-12: GAST's or TGOV1's own columns; a ROWEN row: 13-25
+#                                         ROWEN's, 26-32 and 40-42 LFPI's, 33-39 RGOV's
 GOV_NONE = 0                            # no governor: constant torque
 
 # ---- states per machine slot ----

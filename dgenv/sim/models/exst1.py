@@ -14,6 +14,9 @@ Difference from ANDES 2.0, on purpose: ANDES applies the output limiter to the r
 signal, so with KF = 0 its ceiling is never enforced; here the ceiling limits the
 field voltage as in PSS/E. The two agree whenever the limits are not reached. ``TR`` or
 ``TB`` equal to 0 bypass their block. Units: pu, s.
+
+Parameter row: the exciter family's common columns (``layout.E_TYPE``, ``E_VREF``, ``E_VF0``),
+then EXST1's own, named ``C_<field>`` here.
 """
 
 import numpy as np
@@ -22,6 +25,10 @@ from .. import layout as L
 from ..jit import jit
 from . import genrou
 from .base import Andes, Link, ModelSpec, Param
+
+# EXST1's own columns of the exciter row, after the family's common ones (columns 9-20; SEXS,
+# the other exciter, uses 3-8)
+C_TR, C_VIMAX, C_VIMIN, C_TC, C_TB, C_KA, C_TA, C_VRMAX, C_VRMIN, C_KC, C_KF, C_TF = range(9, 21)
 
 SPEC = ModelSpec(
     name="EXST1",
@@ -49,9 +56,9 @@ SPEC = ModelSpec(
     ),
     family="exc",
     typed=True,
-    columns={"TR": L.E_ST1_TR, "VIMAX": L.E_ST1_VIMAX, "VIMIN": L.E_ST1_VIMIN, "TC": L.E_ST1_TC,
-             "TB": L.E_ST1_TB, "KA": L.E_ST1_KA, "TA": L.E_ST1_TA, "VRMAX": L.E_ST1_VRMAX,
-             "VRMIN": L.E_ST1_VRMIN, "KC": L.E_ST1_KC, "KF": L.E_ST1_KF, "TF": L.E_ST1_TF, "vref": L.E_VREF},
+    columns={"TR": C_TR, "VIMAX": C_VIMAX, "VIMIN": C_VIMIN, "TC": C_TC,
+             "TB": C_TB, "KA": C_KA, "TA": C_TA, "VRMAX": C_VRMAX,
+             "VRMIN": C_VRMIN, "KC": C_KC, "KF": C_KF, "TF": C_TF, "vref": L.E_VREF},
     states={0: "vm", 1: "ll", 2: "vr", 3: "wf"},
     lags=("TR", "TB", "TA", "TF"),
     andes=Andes("EXST1", ('idx', 'u', 'name', 'syn', 'TR', 'VIMAX', 'VIMIN', 'TC', 'TB', 'KA', 'TA',
@@ -79,22 +86,22 @@ def _andes(rec: dict, r: dict, ctx) -> None:
 def exciter_row(rec: dict) -> np.ndarray:
     row = np.zeros(L.N_EXC)
     row[L.E_TYPE] = SPEC.code
-    for col, key in ((L.E_ST1_TR, "TR"), (L.E_ST1_VIMAX, "VIMAX"), (L.E_ST1_VIMIN, "VIMIN"),
-                     (L.E_ST1_TC, "TC"), (L.E_ST1_TB, "TB"), (L.E_ST1_KA, "KA"), (L.E_ST1_TA, "TA"),
-                     (L.E_ST1_VRMAX, "VRMAX"), (L.E_ST1_VRMIN, "VRMIN"), (L.E_ST1_KC, "KC"),
-                     (L.E_ST1_KF, "KF"), (L.E_ST1_TF, "TF")):
+    for col, key in ((C_TR, "TR"), (C_VIMAX, "VIMAX"), (C_VIMIN, "VIMIN"),
+                     (C_TC, "TC"), (C_TB, "TB"), (C_KA, "KA"), (C_TA, "TA"),
+                     (C_VRMAX, "VRMAX"), (C_VRMIN, "VRMIN"), (C_KC, "KC"),
+                     (C_KF, "KF"), (C_TF, "TF")):
         row[col] = rec[key]
     return row
 
 
 def init_states(row: np.ndarray, vf0: float, vt0: float, xadifd0: float, name: str):
     """States ``[vm, LL, vr, w]`` and ``vref`` holding ``vf0`` at ``vt0``."""
-    lo = vt0 * row[L.E_ST1_VRMIN]
-    hi = vt0 * row[L.E_ST1_VRMAX] - row[L.E_ST1_KC] * xadifd0
+    lo = vt0 * row[C_VRMIN]
+    hi = vt0 * row[C_VRMAX] - row[C_KC] * xadifd0
     if not lo <= vf0 <= hi:
         raise ValueError(f"EXST1 {name}: initial field voltage {vf0:.4f} outside its limits [{lo:.4f}, {hi:.4f}]")
-    y = vf0 / row[L.E_ST1_KA]
-    if not row[L.E_ST1_VIMIN] <= y <= row[L.E_ST1_VIMAX]:
+    y = vf0 / row[C_KA]
+    if not row[C_VIMIN] <= y <= row[C_VIMAX]:
         raise ValueError(f"EXST1 {name}: initial regulator input {y:.4f} outside [VIMIN, VIMAX]")
     row[L.E_VREF] = vt0 + y
     return np.array([vt0, y, vf0, vf0])
@@ -105,27 +112,27 @@ def derivatives(x, dx, g, ep, mp, vt, vs, id_):
     """Exciter state derivatives; returns the field voltage ``vf`` (the rectifier's commutation
     term ``KC`` reads the machine's field current from its d-axis current ``id_``)."""
     xadifd = genrou.field_current(x, g, mp, id_)
-    tr = ep[g, L.E_ST1_TR]
+    tr = ep[g, C_TR]
     if tr > 0.0:
         vm = x[g, L.X_EXC + 0]
         dx[g, L.X_EXC + 0] = (vt - vm) / tr
     else:
         vm = vt
         dx[g, L.X_EXC + 0] = 0.0
-    vf = min(max(x[g, L.X_EXC + 2], vt * ep[g, L.E_ST1_VRMIN]), vt * ep[g, L.E_ST1_VRMAX] - ep[g, L.E_ST1_KC] * xadifd)
-    tf, kf = ep[g, L.E_ST1_TF], ep[g, L.E_ST1_KF]
+    vf = min(max(x[g, L.X_EXC + 2], vt * ep[g, C_VRMIN]), vt * ep[g, C_VRMAX] - ep[g, C_KC] * xadifd)
+    tf, kf = ep[g, C_TF], ep[g, C_KF]
     vfb = kf / tf * (vf - x[g, L.X_EXC + 3])
     dx[g, L.X_EXC + 3] = (vf - x[g, L.X_EXC + 3]) / tf
-    vi = min(max(ep[g, L.E_VREF] - vm - vfb + vs, ep[g, L.E_ST1_VIMIN]), ep[g, L.E_ST1_VIMAX])
-    tb = ep[g, L.E_ST1_TB]
+    vi = min(max(ep[g, L.E_VREF] - vm - vfb + vs, ep[g, C_VIMIN]), ep[g, C_VIMAX])
+    tb = ep[g, C_TB]
     if tb > 0.0:
         dx[g, L.X_EXC + 1] = (vi - x[g, L.X_EXC + 1]) / tb
-        r = ep[g, L.E_ST1_TC] / tb
+        r = ep[g, C_TC] / tb
         y = r * vi + (1.0 - r) * x[g, L.X_EXC + 1]
     else:
         dx[g, L.X_EXC + 1] = 0.0
         y = vi
-    dx[g, L.X_EXC + 2] = (ep[g, L.E_ST1_KA] * y - x[g, L.X_EXC + 2]) / ep[g, L.E_ST1_TA]
+    dx[g, L.X_EXC + 2] = (ep[g, C_KA] * y - x[g, L.X_EXC + 2]) / ep[g, C_TA]
     return vf
 
 
@@ -134,4 +141,4 @@ def active_states(row, mp, gon) -> dict:
     (``dgenv.smallsignal``): state index within the block -> boolean mask (B, ng) from the batched
     family rows ``row``, machine rows ``mp`` and connection flags ``gon``."""
     on = np.ones(row.shape[:2], dtype=bool)
-    return {0: row[:, :, L.E_ST1_TR] > 0.0, 1: row[:, :, L.E_ST1_TB] > 0.0, 2: on, 3: on}
+    return {0: row[:, :, C_TR] > 0.0, 1: row[:, :, C_TB] > 0.0, 2: on, 3: on}

@@ -32,6 +32,11 @@ with ``1/(ra + j*xd2)``, which keeps the network equations linear.
 Units: ``Sn`` MVA, ``Vn`` kV, reactances pu on (Sn, Vn), ``M = 2H`` s, time constants s. The
 simulator converts impedances (``x * Sb/Sn``) and inertia/damping (``M * Sn/Sb``) to the
 system base exactly as ANDES does; flux states are base independent.
+
+Machine slot: the machine family's common columns (``layout.M_*``, which GENCLS fills too), and
+GENROU's own, named ``C_<name>`` here: the leakage reactance ``xl`` and the subtransient
+coefficients ``gd2``, ``gq2``, which only its round-rotor equations read (where
+``layout.M_ISROU`` is 1).
 """
 
 import cmath
@@ -42,6 +47,9 @@ import numpy as np
 from .. import layout as L
 from ..jit import jit
 from .base import Andes, Link, MachineInit, ModelSpec, Param
+
+# GENROU's own columns of the machine row, among the family's common ones (columns 3, 16, 17)
+C_XL, C_GD2, C_GQ2 = 3, 16, 17
 
 
 def _check(r):
@@ -144,22 +152,22 @@ SPEC = ModelSpec(
 
 
 def machine_row(rec: dict, sb: float) -> np.ndarray:
-    """Parameter row (``layout.M_*`` columns) on the system base ``sb`` (MVA)."""
+    """Parameter row (``layout.M_*`` and ``C_*`` columns) on the system base ``sb`` (MVA)."""
     zb = sb / rec["Sn"]
     row = np.zeros(L.N_MACH)
     row[L.M_M] = rec["M"] / zb
     row[L.M_D] = rec["D"] / zb
-    for col, key in ((L.M_RA, "ra"), (L.M_XL, "xl"), (L.M_XD, "xd"), (L.M_XQ, "xq"),
+    for col, key in ((L.M_RA, "ra"), (C_XL, "xl"), (L.M_XD, "xd"), (L.M_XQ, "xq"),
                      (L.M_XD1, "xd1"), (L.M_XQ1, "xq1"), (L.M_XD2, "xd2")):
         row[col] = rec[key] * zb
     row[L.M_TD10], row[L.M_TQ10] = rec["Td10"], rec["Tq10"]
     row[L.M_TD20], row[L.M_TQ20] = rec["Td20"], rec["Tq20"]
     row[L.M_FN] = rec["fn"]
-    xl, xd1, xq1, x2 = row[L.M_XL], row[L.M_XD1], row[L.M_XQ1], row[L.M_XD2]
+    xl, xd1, xq1, x2 = row[C_XL], row[L.M_XD1], row[L.M_XQ1], row[L.M_XD2]
     row[L.M_GD1] = (x2 - xl) / (xd1 - xl)
     row[L.M_GQ1] = (x2 - xl) / (xq1 - xl)
-    row[L.M_GD2] = (xd1 - x2) / (xd1 - xl) ** 2
-    row[L.M_GQ2] = (xq1 - x2) / (xq1 - xl) ** 2
+    row[C_GD2] = (xd1 - x2) / (xd1 - xl) ** 2
+    row[C_GQ2] = (xq1 - x2) / (xq1 - xl) ** 2
     row[L.M_ISROU] = 1.0
     row[L.M_KIND] = SPEC.code
     set_norton(row)
@@ -178,7 +186,7 @@ def init_states(row: np.ndarray, v: complex, s: complex):
     Returns ``(x[6], vf0, tm0)``: states ``delta, omega, e1q, e1d, e2d, e2q``, the field
     voltage and the mechanical torque (system base) that hold them at rest.
     """
-    ra, xl, xd, xq = row[L.M_RA], row[L.M_XL], row[L.M_XD], row[L.M_XQ]
+    ra, xl, xd, xq = row[L.M_RA], row[C_XL], row[L.M_XD], row[L.M_XQ]
     xd1 = row[L.M_XD1]
     i = np.conj(s / v)
     delta = cmath.phase(v + complex(ra, xq) * i)
@@ -220,8 +228,8 @@ def derivatives(x, dx, g, mp, id_, iq, te, pe, vt, online, vf, tm):
         dx[g, L.X_E2D] = 0.0
         dx[g, L.X_E2Q] = 0.0
         return
-    xl, xd, xq, xd1, xq1 = mp[g, L.M_XL], mp[g, L.M_XD], mp[g, L.M_XQ], mp[g, L.M_XD1], mp[g, L.M_XQ1]
-    gd1, gq1, gd2, gq2 = mp[g, L.M_GD1], mp[g, L.M_GQ1], mp[g, L.M_GD2], mp[g, L.M_GQ2]
+    xl, xd, xq, xd1, xq1 = mp[g, C_XL], mp[g, L.M_XD], mp[g, L.M_XQ], mp[g, L.M_XD1], mp[g, L.M_XQ1]
+    gd1, gq1, gd2, gq2 = mp[g, L.M_GD1], mp[g, L.M_GQ1], mp[g, C_GD2], mp[g, C_GQ2]
     e1q, e1d, e2d, e2q = x[g, L.X_E1Q], x[g, L.X_E1D], x[g, L.X_E2D], x[g, L.X_E2Q]
     xad_ifd = e1q + (xd - xd1) * (gd1 * id_ - gd2 * e2d + gd2 * e1q)
     xaq_i1q = e1d + (xq - xq1) * (gq2 * e1d - gq2 * e2q - gq1 * iq)
@@ -236,7 +244,7 @@ def field_current(x, g, mp, id_):
     """``XadIfd``, the field current in the reactance-based per unit system (for EXST1's KC)."""
     if mp[g, L.M_ISROU] == 0.0:
         return 0.0
-    gd1, gd2 = mp[g, L.M_GD1], mp[g, L.M_GD2]
+    gd1, gd2 = mp[g, L.M_GD1], mp[g, C_GD2]
     return x[g, L.X_E1Q] + (mp[g, L.M_XD] - mp[g, L.M_XD1]) * (gd1 * id_ - gd2 * x[g, L.X_E2D] + gd2 * x[g, L.X_E1Q])
 
 

@@ -17,6 +17,10 @@ Three-parameter form (dissertation section 4.3.2: Ks, gamma, sigma; both lead-la
 Tw fixed), mapped by :func:`from_ks_gamma_sigma`: the lead-lag ``(1+s*T1)/(1+s*T2)`` with
 ``T1 = gamma*T2`` has its largest phase lead ``asin((gamma-1)/(gamma+1))`` at
 ``sigma = 1/sqrt(T1*T2)`` rad/s, so ``T2 = 1/(sigma*sqrt(gamma))``, ``T1 = sqrt(gamma)/sigma``.
+
+Parameter row: the stabiliser family has no common columns (its row width is
+``layout.N_PSS``); every column is IEEEST's own, named ``C_<field>`` here (``C_ON``: in
+service, the field ``u``).
 """
 
 import math
@@ -27,6 +31,9 @@ import numpy as np
 from .. import layout as L
 from ..jit import jit
 from .base import Andes, Link, ModelSpec, Param
+
+# IEEEST's own columns of the stabiliser row (the whole row)
+C_ON, C_T1, C_T2, C_T3, C_T4, C_T5, C_T6, C_KS, C_LSMAX, C_LSMIN, C_VCU, C_VCL = range(12)
 
 
 def _check(r):
@@ -43,11 +50,11 @@ def _check(r):
 
 def _check_rows(p) -> Optional[str]:
     """What is wrong with stabiliser rows ``p`` (n, N_PSS) after ``set_param``, or None."""
-    if np.any(p[:, L.P_T6] <= 0) or np.any(p[:, [L.P_T2, L.P_T4, L.P_T5]] < 0) or np.any(p[:, [L.P_T1, L.P_T3]] < 0):
+    if np.any(p[:, C_T6] <= 0) or np.any(p[:, [C_T2, C_T4, C_T5]] < 0) or np.any(p[:, [C_T1, C_T3]] < 0):
         return "IEEEST: time constants must be >= 0 and T6 > 0"
-    if np.any(p[:, L.P_LSMIN] >= p[:, L.P_LSMAX]):
+    if np.any(p[:, C_LSMIN] >= p[:, C_LSMAX]):
         return "IEEEST: LSMIN must be < LSMAX"
-    if np.any((p[:, L.P_T1] > 0) & (p[:, L.P_T2] == 0)) or np.any((p[:, L.P_T3] > 0) & (p[:, L.P_T4] == 0)):
+    if np.any((p[:, C_T1] > 0) & (p[:, C_T2] == 0)) or np.any((p[:, C_T3] > 0) & (p[:, C_T4] == 0)):
         return "IEEEST: a lead (T1 or T3 > 0) needs its lag (T2 or T4) > 0, as the case loader requires"
     return None
 
@@ -74,8 +81,8 @@ SPEC = ModelSpec(
     links=(Link("avr", ("SEXS", "EXST1"), "exciter it feeds"),),
     extra_check=_check,
     family="pss",
-    columns={"T1": L.P_T1, "T2": L.P_T2, "T3": L.P_T3, "T4": L.P_T4, "T5": L.P_T5, "T6": L.P_T6, "KS": L.P_KS,
-             "LSMAX": L.P_LSMAX, "LSMIN": L.P_LSMIN, "VCU": L.P_VCU, "VCL": L.P_VCL, "u": L.P_ON},
+    columns={"T1": C_T1, "T2": C_T2, "T3": C_T3, "T4": C_T4, "T5": C_T5, "T6": C_T6, "KS": C_KS,
+             "LSMAX": C_LSMAX, "LSMIN": C_LSMIN, "VCU": C_VCU, "VCL": C_VCL, "u": C_ON},
     states={0: "ll1", 1: "ll2", 2: "wo"},
     lags=("T2", "T4", "T6"),
     check_rows=_check_rows,
@@ -88,10 +95,10 @@ SPEC = ModelSpec(
 
 def pss_row(rec: dict) -> np.ndarray:
     row = np.zeros(L.N_PSS)
-    row[L.P_ON] = 1.0
-    for col, key in ((L.P_T1, "T1"), (L.P_T2, "T2"), (L.P_T3, "T3"), (L.P_T4, "T4"), (L.P_T5, "T5"),
-                     (L.P_T6, "T6"), (L.P_KS, "KS"), (L.P_LSMAX, "LSMAX"), (L.P_LSMIN, "LSMIN"),
-                     (L.P_VCU, "VCU"), (L.P_VCL, "VCL")):
+    row[C_ON] = 1.0
+    for col, key in ((C_T1, "T1"), (C_T2, "T2"), (C_T3, "T3"), (C_T4, "T4"), (C_T5, "T5"),
+                     (C_T6, "T6"), (C_KS, "KS"), (C_LSMAX, "LSMAX"), (C_LSMIN, "LSMIN"),
+                     (C_VCU, "VCU"), (C_VCL, "VCL")):
         row[col] = rec[key]
     return row
 
@@ -116,21 +123,21 @@ def _leadlag(u, z, t1, t2):
 @jit(inline="always")
 def derivatives(x, dx, g, pp, omega, vt):
     """Stabiliser state derivatives; returns the output ``vs`` (0 when switched off)."""
-    if pp[g, L.P_ON] == 0.0:
+    if pp[g, C_ON] == 0.0:
         dx[g, L.X_PSS + 0] = 0.0
         dx[g, L.X_PSS + 1] = 0.0
         dx[g, L.X_PSS + 2] = 0.0
         return 0.0
-    y1, d1 = _leadlag(omega - 1.0, x[g, L.X_PSS + 0], pp[g, L.P_T1], pp[g, L.P_T2])
-    y2, d2 = _leadlag(y1, x[g, L.X_PSS + 1], pp[g, L.P_T3], pp[g, L.P_T4])
+    y1, d1 = _leadlag(omega - 1.0, x[g, L.X_PSS + 0], pp[g, C_T1], pp[g, C_T2])
+    y2, d2 = _leadlag(y1, x[g, L.X_PSS + 1], pp[g, C_T3], pp[g, C_T4])
     dx[g, L.X_PSS + 0] = d1
     dx[g, L.X_PSS + 1] = d2
-    u = pp[g, L.P_KS] * y2
-    t6 = pp[g, L.P_T6]
+    u = pp[g, C_KS] * y2
+    t6 = pp[g, C_T6]
     dx[g, L.X_PSS + 2] = (u - x[g, L.X_PSS + 2]) / t6
-    vss = pp[g, L.P_T5] / t6 * (u - x[g, L.X_PSS + 2])
-    vss = min(max(vss, pp[g, L.P_LSMIN]), pp[g, L.P_LSMAX])
-    if vt > pp[g, L.P_VCU] or vt < pp[g, L.P_VCL]:
+    vss = pp[g, C_T5] / t6 * (u - x[g, L.X_PSS + 2])
+    vss = min(max(vss, pp[g, C_LSMIN]), pp[g, C_LSMAX])
+    if vt > pp[g, C_VCU] or vt < pp[g, C_VCL]:
         return 0.0
     return vss
 
@@ -139,5 +146,5 @@ def active_states(row, mp, gon) -> dict:
     """States the linearisation keeps: in service, the lead-lags with a lag (``dgenv.smallsignal``):
     state index within the block -> boolean mask (B, ng) from the batched family rows ``row``,
     machine rows ``mp`` and connection flags ``gon``."""
-    pon = row[:, :, L.P_ON] != 0.0
-    return {0: pon & (row[:, :, L.P_T2] > 0.0), 1: pon & (row[:, :, L.P_T4] > 0.0), 2: pon}
+    pon = row[:, :, C_ON] != 0.0
+    return {0: pon & (row[:, :, C_T2] > 0.0), 1: pon & (row[:, :, C_T4] > 0.0), 2: pon}

@@ -46,6 +46,10 @@ integrates ``xi`` with the exponential time-differencing form of RK4 (Cox and Ma
 the relaxation at rate ``kw`` is then exact and unconditionally stable, a constant ``xi`` stays
 constant to round-off (``N = kw*xi`` integrates back to ``xi``), and with ``kw*dt -> 0`` the
 scheme is classical RK4. Checked against small-step runs in ``tests/test_engine.py``.
+
+Parameter row: LFPI has no row of its own; it writes its columns, named ``C_<field>`` here
+(``C_ON``: an LFPI drives the row, the field ``u``), into the governor row of the ROWEN it
+drives, after the family's common columns and clear of ROWEN's (``rowen.C_*``), which it reads.
 """
 
 from typing import Optional
@@ -57,14 +61,19 @@ from ..jit import jit
 from . import rowen
 from .base import Andes, Link, ModelSpec, Param, PowerReference
 
+# LFPI's own columns of a ROWEN governor row (26-32, and 40-42 for the speed mode; ROWEN's are
+# 13-25, RGOV's 33-39)
+C_ON, C_KP, C_KI, C_KW, C_UMIN, C_UMAX, C_PREF = range(26, 33)
+C_WS, C_WTI, C_WSLIP = range(40, 43)
+
 
 def _check_rows(p) -> Optional[str]:
     """What is wrong with governor rows ``p`` (n, N_GOV) after ``set_param``, or None."""
-    if np.any(p[:, L.G_PI_UMIN] >= p[:, L.G_PI_UMAX]):
+    if np.any(p[:, C_UMIN] >= p[:, C_UMAX]):
         return "LFPI: umin must be < umax"
-    if np.any(p[:, L.G_PI_KW] < 0):
+    if np.any(p[:, C_KW] < 0):
         return "LFPI: kw must be >= 0 (the anti-windup rate, 1/s)"
-    if np.any(p[:, L.G_PI_WS] <= 0) or np.any(p[:, L.G_PI_WTI] <= 0):
+    if np.any(p[:, C_WS] <= 0) or np.any(p[:, C_WTI] <= 0):
         return "LFPI: ws and wti (speed mode while disconnected) must be > 0"
     return None
 
@@ -86,78 +95,78 @@ SPEC = ModelSpec(
     links=(Link("gov", ("ROWEN",), "prime mover it drives"),),
     extra_check=lambda r: "umin must be < umax" if not r["umin"] < r["umax"] else None,
     family="gov",
-    columns={"kp": L.G_PI_KP, "ki": L.G_PI_KI, "kw": L.G_PI_KW, "umin": L.G_PI_UMIN, "umax": L.G_PI_UMAX,
-             "pref": L.G_PI_PREF, "u": L.G_PI_ON, "ws": L.G_PI_WS, "wti": L.G_PI_WTI, "wslip": L.G_PI_WSLIP},
+    columns={"kp": C_KP, "ki": C_KI, "kw": C_KW, "umin": C_UMIN, "umax": C_UMAX,
+             "pref": C_PREF, "u": C_ON, "ws": C_WS, "wti": C_WTI, "wslip": C_WSLIP},
     states={4: "xi"},
     check_rows=_check_rows,
     andes=Andes(None),                 # not in ANDES 2.0.0
     # the power set point; the lowest: ROWEN's steady power at fuel demand umin; ROWEN's power lags
-    power_reference=PowerReference(L.G_PI_PREF, lags=lambda g: rowen.rowen_power_lags(g),
+    power_reference=PowerReference(C_PREF, lags=lambda g: rowen.rowen_power_lags(g),
                                    floor=lambda g: _umin_power(g),
-                                   active=lambda g: bool(g[L.G_PI_ON] > 0), ceiling=lambda g: _fuel_ceiling(g)),
+                                   active=lambda g: bool(g[C_ON] > 0), ceiling=lambda g: _fuel_ceiling(g)),
 )
 
 
 def _fuel_ceiling(gov) -> tuple:
     """``(slope, intercept, umin, umax)``: ROWEN's steady fuel demand at rated speed for a power
     set point ``p`` is ``slope * p + intercept``; the PI's output limits."""
-    k = (gov[L.G_RW_C] / gov[L.G_RW_A] + gov[L.G_RW_KF]) / gov[L.G_RW_BF2]
-    return (float(k / gov[L.G_RW_K3]), float((-gov[L.G_RW_AF2] * k - gov[L.G_RW_K6]) / gov[L.G_RW_K3]),
-            float(gov[L.G_PI_UMIN]), float(gov[L.G_PI_UMAX]))
+    k = (gov[rowen.C_C] / gov[rowen.C_A] + gov[rowen.C_KF]) / gov[rowen.C_BF2]
+    return (float(k / gov[rowen.C_K3]), float((-gov[rowen.C_AF2] * k - gov[rowen.C_K6]) / gov[rowen.C_K3]),
+            float(gov[C_UMIN]), float(gov[C_UMAX]))
 
 
 def _umin_power(gov) -> float:
     """Power (pu of Tn) of the ROWEN at fuel demand ``umin`` and rated speed, in steady state."""
-    a, c, kf = gov[L.G_RW_A], gov[L.G_RW_C], gov[L.G_RW_KF]
-    w2 = a * (gov[L.G_RW_K6] + gov[L.G_RW_K3] * gov[L.G_PI_UMIN]) / (c + a * kf)
-    return max(float(gov[L.G_RW_AF2] + gov[L.G_RW_BF2] * w2), 0.0)
+    a, c, kf = gov[rowen.C_A], gov[rowen.C_C], gov[rowen.C_KF]
+    w2 = a * (gov[rowen.C_K6] + gov[rowen.C_K3] * gov[C_UMIN]) / (c + a * kf)
+    return max(float(gov[rowen.C_AF2] + gov[rowen.C_BF2] * w2), 0.0)
 
 
 def fill_row(row: np.ndarray, rec: dict) -> None:
     """Write the PI fields into a ROWEN governor row."""
-    row[L.G_PI_ON] = 1.0
-    row[L.G_PI_KP], row[L.G_PI_KI] = rec["kp"], rec["ki"]
-    row[L.G_PI_KW] = rec["kw"] if rec["kw"] >= 0 else 1000.0 * abs(rec["ki"])
-    row[L.G_PI_UMIN], row[L.G_PI_UMAX] = rec["umin"], rec["umax"]
-    row[L.G_PI_WS], row[L.G_PI_WTI], row[L.G_PI_WSLIP] = rec["ws"], rec["wti"], rec["wslip"]
+    row[C_ON] = 1.0
+    row[C_KP], row[C_KI] = rec["kp"], rec["ki"]
+    row[C_KW] = rec["kw"] if rec["kw"] >= 0 else 1000.0 * abs(rec["ki"])
+    row[C_UMIN], row[C_UMAX] = rec["umin"], rec["umax"]
+    row[C_WS], row[C_WTI], row[C_WSLIP] = rec["ws"], rec["wti"], rec["wslip"]
 
 
 def init_state(row: np.ndarray, pe0_sys: float, name: str) -> float:
     """Integrator state holding the ROWEN's steady fuel demand; sets ``pref``."""
-    fd0 = row[L.G_RW_FD0]
-    if not row[L.G_PI_UMIN] <= fd0 <= row[L.G_PI_UMAX]:
+    fd0 = row[rowen.C_FD0]
+    if not row[C_UMIN] <= fd0 <= row[C_UMAX]:
         raise ValueError(f"LFPI {name}: steady fuel demand {fd0:.4f} outside [umin, umax]")
-    row[L.G_PI_PREF] = pe0_sys / row[L.G_KT]
+    row[C_PREF] = pe0_sys / row[L.G_KT]
     return fd0
 
 
 @jit(inline="always")
 def output(xi, g, gp, pe_sys):
     """Fuel demand and the integrator derivative: ``(Fd, xi')``."""
-    e = gp[g, L.G_PI_PREF] - pe_sys / gp[g, L.G_KT]
-    u_raw = gp[g, L.G_PI_KP] * e + xi
-    fd = min(max(u_raw, gp[g, L.G_PI_UMIN]), gp[g, L.G_PI_UMAX])
-    return fd, gp[g, L.G_PI_KI] * e + gp[g, L.G_PI_KW] * (fd - u_raw)
+    e = gp[g, C_PREF] - pe_sys / gp[g, L.G_KT]
+    u_raw = gp[g, C_KP] * e + xi
+    fd = min(max(u_raw, gp[g, C_UMIN]), gp[g, C_UMAX])
+    return fd, gp[g, C_KI] * e + gp[g, C_KW] * (fd - u_raw)
 
 
 @jit(inline="always")
 def islanded_output(xi, g, gp, omega):
     """Fuel demand and the integrator derivative in speed mode (breaker open): ``(Fd, xi')``."""
-    u = 1.0 + gp[g, L.G_PI_WSLIP] - omega
-    ws = gp[g, L.G_PI_WS]
+    u = 1.0 + gp[g, C_WSLIP] - omega
+    ws = gp[g, C_WS]
     u_raw = ws * u + xi
-    fd = min(max(u_raw, 0.0), gp[g, L.G_PI_UMAX])
-    return fd, ws / gp[g, L.G_PI_WTI] * u + gp[g, L.G_PI_KW] * (fd - u_raw)
+    fd = min(max(u_raw, 0.0), gp[g, C_UMAX])
+    return fd, ws / gp[g, C_WTI] * u + gp[g, C_KW] * (fd - u_raw)
 
 
 def active_states(row, mp, gon) -> dict:
     """States the linearisation keeps: the integrator where an LFPI drives the row
     (``dgenv.smallsignal``): state index within the block -> boolean mask (B, ng) from the batched
     family rows ``row``, machine rows ``mp`` and connection flags ``gon``."""
-    return {4: row[:, :, L.G_PI_ON] > 0.0}
+    return {4: row[:, :, C_ON] > 0.0}
 
 
 def reconcile(system, g: int, vt: float, pe: float) -> None:
     """Re-reference slot ``g``'s power set point to the dynamic network solution at t = 0."""
-    if system.gov[g, L.G_PI_ON] > 0:
-        system.gov[g, L.G_PI_PREF] = pe / system.gov[g, L.G_KT]
+    if system.gov[g, C_ON] > 0:
+        system.gov[g, C_PREF] = pe / system.gov[g, L.G_KT]

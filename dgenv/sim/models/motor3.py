@@ -26,6 +26,11 @@ motor on top of the power-flow loads instead of replacing one.
 In the simulator a motor occupies a machine slot: ``omega`` is its rotor speed (``1 - slip``),
 ``pe`` is negative (consumed power), ``delta`` stays 0. A stalled motor (speed near 0) is a
 valid state, not a divergence.
+
+Machine slot: the machine family's common columns (``layout.M_*``: ``ra = rs``, ``xd = x0``,
+``xd2 = x1``, ``Td10 = T10``, the other reactances equal to ``x1``), then Motor3's own, the load
+torque coefficients named ``C_<name>`` here; the states are the family's (``layout.X_OMEGA``,
+``X_E1Q``, ``X_E1D``).
 """
 
 import math
@@ -35,6 +40,10 @@ import numpy as np
 from .. import layout as L
 from ..jit import jit
 from .base import Andes, Link, MachineInit, ModelSpec, Param
+
+# Motor3's own columns of the machine row, after the family's common ones (columns 22-24): the
+# load torque tm = TLA + TLB*slip + TLC*slip^2 on the system base, set at initialisation
+C_TLA, C_TLB, C_TLC = range(L.M_KIND + 1, L.M_KIND + 4)
 
 SPEC = ModelSpec(
     name="Motor3",
@@ -129,9 +138,9 @@ def init_states(row: np.ndarray, rec: dict, v: complex, p0: float, name: str):
     shape = rec["c1"] + rec["c2"] * w + rec["c3"] * w * w
     k_t = te / shape
     # c1 + c2 (1 - s) + c3 (1 - s)^2 = (c1 + c2 + c3) - (c2 + 2 c3) s + c3 s^2
-    row[L.M_TLA] = k_t * (rec["c1"] + rec["c2"] + rec["c3"])
-    row[L.M_TLB] = -k_t * (rec["c2"] + 2 * rec["c3"])
-    row[L.M_TLC] = k_t * rec["c3"]
+    row[C_TLA] = k_t * (rec["c1"] + rec["c2"] + rec["c3"])
+    row[C_TLB] = -k_t * (rec["c2"] + 2 * rec["c3"])
+    row[C_TLC] = k_t * rec["c3"]
     return np.array([0.0, w, e1q, e1d, 0.0, 0.0]), q
 
 
@@ -156,7 +165,7 @@ def derivatives(x, dx, g, mp, id_gen, iq_gen, te, pe, vt, online, vf, tm):
     t10 = mp[g, L.M_TD10]
     dxx = mp[g, L.M_XD] - mp[g, L.M_XD2]
     te = e1d * id_ + e1q * iq
-    tm = mp[g, L.M_TLA] + mp[g, L.M_TLB] * s + mp[g, L.M_TLC] * s * s
+    tm = mp[g, C_TLA] + mp[g, C_TLB] * s + mp[g, C_TLC] * s * s
     dx[g, L.X_DELTA] = 0.0
     dx[g, L.X_OMEGA] = (te - tm) / mp[g, L.M_M]
     dx[g, L.X_E1D] = wb * s * e1q - (e1d + dxx * iq) / t10

@@ -12,12 +12,18 @@ Used where the turbine must hold the frequency of an island, as the ship's gas t
     Fd = clip(Fd0 + y, fmin, fmax)                  fuel demand to the ROWEN
 
 ``Fd0`` is the steady fuel demand of the initial dispatch (the load reference).
+
+Parameter row: RGOV has no row of its own; it writes its columns, named ``C_<field>`` here
+(``C_ON``: an RGOV drives the row), into the governor row of the ROWEN it drives, after the
+family's common columns and clear of ROWEN's (``rowen.C_*``; ``Fd0`` is ``rowen.C_FD0``).
 """
 
-from .. import layout as L
 from ..jit import jit
 from . import rowen
 from .base import Link, ModelSpec, Param, PowerReference
+
+# RGOV's own columns of a ROWEN governor row (33-39; ROWEN's are 13-25, LFPI's 26-32 and 40-42)
+C_ON, C_W, C_X, C_Y, C_Z, C_FMIN, C_FMAX = range(33, 40)
 
 SPEC = ModelSpec(
     name="RGOV",
@@ -34,21 +40,21 @@ SPEC = ModelSpec(
     links=(Link("gov", ("ROWEN",), "prime mover it drives"),),
     extra_check=lambda r: "fmin must be < fmax" if not r["fmin"] < r["fmax"] else None,
     family="gov",
-    columns={"W": L.G_RG_W, "X": L.G_RG_X, "Y": L.G_RG_Y, "Z": L.G_RG_Z, "fmin": L.G_RG_FMIN, "fmax": L.G_RG_FMAX,
-             "Fd0": L.G_RW_FD0},
+    columns={"W": C_W, "X": C_X, "Y": C_Y, "Z": C_Z, "fmin": C_FMIN, "fmax": C_FMAX,
+             "Fd0": rowen.C_FD0},
     states={4: "z"},
     # the no-load fuel demand Fd0 (its output's reference); the lowest: fmin; ROWEN's power lags
-    power_reference=PowerReference(L.G_RW_FD0, lags=lambda g: rowen.rowen_power_lags(g),
-                                   floor=lambda g: max(float(g[L.G_RG_FMIN]), 0.0),
-                                   active=lambda g: bool(g[L.G_RG_ON] > 0)),
+    power_reference=PowerReference(rowen.C_FD0, lags=lambda g: rowen.rowen_power_lags(g),
+                                   floor=lambda g: max(float(g[C_FMIN]), 0.0),
+                                   active=lambda g: bool(g[C_ON] > 0)),
 )
 
 
 def fill_row(row, rec: dict) -> None:
     """Write the governor fields into a ROWEN governor row."""
-    row[L.G_RG_ON] = 1.0
-    for col, key in ((L.G_RG_W, "W"), (L.G_RG_X, "X"), (L.G_RG_Y, "Y"), (L.G_RG_Z, "Z"),
-                     (L.G_RG_FMIN, "fmin"), (L.G_RG_FMAX, "fmax")):
+    row[C_ON] = 1.0
+    for col, key in ((C_W, "W"), (C_X, "X"), (C_Y, "Y"), (C_Z, "Z"),
+                     (C_FMIN, "fmin"), (C_FMAX, "fmax")):
         row[col] = rec[key]
 
 
@@ -61,9 +67,9 @@ def init_state(row, pe0_sys: float, name: str) -> float:
 def output(z, gp, g, omega):
     """Fuel demand and the lag-state derivative: ``(Fd, z')``."""
     u = 1.0 - omega
-    w, xx, y, zz = gp[g, L.G_RG_W], gp[g, L.G_RG_X], gp[g, L.G_RG_Y], gp[g, L.G_RG_Z]
+    w, xx, y, zz = gp[g, C_W], gp[g, C_X], gp[g, C_Y], gp[g, C_Z]
     out = w * xx / y * u + z
-    fd = min(max(gp[g, L.G_RW_FD0] + out, gp[g, L.G_RG_FMIN]), gp[g, L.G_RG_FMAX])
+    fd = min(max(gp[g, rowen.C_FD0] + out, gp[g, C_FMIN]), gp[g, C_FMAX])
     return fd, (w * (1.0 - xx * zz / y) * u - zz * z) / y
 
 
@@ -71,4 +77,4 @@ def active_states(row, mp, gon) -> dict:
     """States the linearisation keeps: the lag where an RGOV drives the row (``dgenv.smallsignal``):
     state index within the block -> boolean mask (B, ng) from the batched family rows ``row``,
     machine rows ``mp`` and connection flags ``gon``."""
-    return {4: row[:, :, L.G_RG_ON] > 0.0}
+    return {4: row[:, :, C_ON] > 0.0}

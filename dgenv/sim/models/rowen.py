@@ -18,14 +18,26 @@ The combustion delay ``ECR`` (0.01 s) is represented by a first-order lag of the
 constant: below 16 Hz the two differ by less than 0.07 in gain and 0.1 rad in phase, far from
 the electromechanical dynamics studied, and the lag needs no delay buffer in a batched,
 incrementally stepped simulation. ``ECR = 0`` removes the block.
+
+Parameter row: the governor family's common columns (``layout.G_TYPE``, ``G_TM0``, ``G_KT``),
+then ROWEN's own, named ``C_<field>`` here. A ROWEN row also holds the columns of the controller
+that drives it (``lfpi.C_*``, ``rgov.C_*``), so ROWEN's columns lie apart from theirs.
 """
 
 import numpy as np
 
 from .. import layout as L
 from ..jit import jit
-from . import lfpi, rgov
 from .base import Andes, Link, ModelSpec, Param
+
+# ROWEN's own columns of the governor row, after the family's common ones (columns 13-25; 26-42
+# are the controllers': LFPI 26-32 and 40-42, RGOV 33-39). C_FD0: the steady fuel demand, the
+# reference of the open loop and of RGOV.
+C_K6, C_K3, C_A, C_B, C_C, C_TF, C_KF, C_ECR, C_TCD, C_AF2, C_BF2, C_CF2, C_FD0 = range(13, 26)
+
+# LFPI and RGOV read these columns when they are imported (their declarations name C_FD0) and
+# ROWEN's equations call theirs, so they are imported once the columns exist.
+from . import lfpi, rgov  # noqa: E402
 
 SPEC = ModelSpec(
     name="ROWEN",
@@ -49,12 +61,12 @@ SPEC = ModelSpec(
     links=(Link("syn", ("GENROU", "GENCLS"), "machine"),),
     family="gov",
     typed=True,
-    columns={"K6": L.G_RW_K6, "K3": L.G_RW_K3, "a": L.G_RW_A, "b": L.G_RW_B, "c": L.G_RW_C, "TF": L.G_RW_TF,
-             "KF": L.G_RW_KF, "ECR": L.G_RW_ECR, "TCD": L.G_RW_TCD, "af2": L.G_RW_AF2, "bf2": L.G_RW_BF2,
-             "cf2": L.G_RW_CF2, "Fd0": L.G_RW_FD0},
+    columns={"K6": C_K6, "K3": C_K3, "a": C_A, "b": C_B, "c": C_C, "TF": C_TF,
+             "KF": C_KF, "ECR": C_ECR, "TCD": C_TCD, "af2": C_AF2, "bf2": C_BF2,
+             "cf2": C_CF2, "Fd0": C_FD0},
     states={0: "vp", 1: "wf", 2: "cb", 3: "w2"},
     lags=("TF", "ECR", "TCD"),
-    time_constants=lambda row: [("B/C", row[L.G_RW_B] / row[L.G_RW_C])],
+    time_constants=lambda row: [("B/C", row[C_B] / row[C_C])],
     andes=Andes(None),                 # not in ANDES 2.0.0
 )
 
@@ -63,9 +75,9 @@ def governor_row(rec: dict, kt: float) -> np.ndarray:
     row = np.zeros(L.N_GOV)
     row[L.G_TYPE] = SPEC.code
     row[L.G_KT] = kt
-    for col, key in ((L.G_RW_K6, "K6"), (L.G_RW_K3, "K3"), (L.G_RW_A, "a"), (L.G_RW_B, "b"),
-                     (L.G_RW_C, "c"), (L.G_RW_TF, "TF"), (L.G_RW_KF, "KF"), (L.G_RW_ECR, "ECR"),
-                     (L.G_RW_TCD, "TCD"), (L.G_RW_AF2, "af2"), (L.G_RW_BF2, "bf2"), (L.G_RW_CF2, "cf2")):
+    for col, key in ((C_K6, "K6"), (C_K3, "K3"), (C_A, "a"), (C_B, "b"),
+                     (C_C, "c"), (C_TF, "TF"), (C_KF, "KF"), (C_ECR, "ECR"),
+                     (C_TCD, "TCD"), (C_AF2, "af2"), (C_BF2, "bf2"), (C_CF2, "cf2")):
         row[col] = rec[key]
     return row
 
@@ -73,14 +85,14 @@ def governor_row(rec: dict, kt: float) -> np.ndarray:
 def init_states(row: np.ndarray, tm0_sys: float, name: str):
     """States ``[vp, wf, cb, w2, 0]`` holding ``tm0_sys``; sets the steady fuel demand ``Fd0``."""
     tm0 = tm0_sys / row[L.G_KT]
-    w2 = (tm0 - row[L.G_RW_AF2]) / row[L.G_RW_BF2]
+    w2 = (tm0 - row[C_AF2]) / row[C_BF2]
     vp = w2
-    wc = row[L.G_RW_C] * vp / row[L.G_RW_A]
-    fd0 = (wc + row[L.G_RW_KF] * w2 - row[L.G_RW_K6]) / row[L.G_RW_K3]
+    wc = row[C_C] * vp / row[C_A]
+    fd0 = (wc + row[C_KF] * w2 - row[C_K6]) / row[C_K3]
     if not 0.0 <= fd0 <= 1.0 + 1e-12:
         raise ValueError(f"ROWEN {name}: initial torque {tm0:.4f} pu of Tn needs fuel demand {fd0:.4f}, "
                          "outside [0, 1]: the dispatch exceeds the turbine rating")
-    row[L.G_RW_FD0] = fd0
+    row[C_FD0] = fd0
     return np.array([vp, w2, w2, w2, 0.0])
 
 
@@ -92,8 +104,8 @@ with LFPI's anti-windup rate as its linear part (``kernel._rk4``)."""
 @jit(inline="always")
 def exponential_rate(gp, g):
     """1/s: LFPI's anti-windup rate ``kw`` where an LFPI drives the row, else -1 (none)."""
-    if gp[g, L.G_PI_ON] > 0.0:
-        return gp[g, L.G_PI_KW]
+    if gp[g, lfpi.C_ON] > 0.0:
+        return gp[g, lfpi.C_KW]
     return -1.0
 
 
@@ -102,35 +114,35 @@ def derivatives(x, dx, g, gp, omega, pe, online):
     """ROWEN state derivatives, and its controller's: the fuel demand ``Fd`` comes from the LFPI
     (power PI while ``online``, speed mode while disconnected), from RGOV, or is the constant
     ``Fd0``. Returns the torque on the system base."""
-    if gp[g, L.G_PI_ON] > 0.0:
+    if gp[g, lfpi.C_ON] > 0.0:
         if online:
             fd, dxi = lfpi.output(x[g, L.X_GOV + 4], g, gp, pe)
         else:
             fd, dxi = lfpi.islanded_output(x[g, L.X_GOV + 4], g, gp, omega)
-    elif gp[g, L.G_RG_ON] > 0.0:
+    elif gp[g, rgov.C_ON] > 0.0:
         fd, dxi = rgov.output(x[g, L.X_GOV + 4], gp, g, omega)
     else:
-        fd, dxi = gp[g, L.G_RW_FD0], 0.0
+        fd, dxi = gp[g, C_FD0], 0.0
     dx[g, L.X_GOV + 4] = dxi
-    wc = omega * (gp[g, L.G_RW_K6] + gp[g, L.G_RW_K3] * fd) - gp[g, L.G_RW_KF] * x[g, L.X_GOV + 1]
-    dx[g, L.X_GOV + 0] = (gp[g, L.G_RW_A] * wc - gp[g, L.G_RW_C] * x[g, L.X_GOV + 0]) / gp[g, L.G_RW_B]
-    dx[g, L.X_GOV + 1] = (x[g, L.X_GOV + 0] - x[g, L.X_GOV + 1]) / gp[g, L.G_RW_TF]
-    ecr = gp[g, L.G_RW_ECR]
+    wc = omega * (gp[g, C_K6] + gp[g, C_K3] * fd) - gp[g, C_KF] * x[g, L.X_GOV + 1]
+    dx[g, L.X_GOV + 0] = (gp[g, C_A] * wc - gp[g, C_C] * x[g, L.X_GOV + 0]) / gp[g, C_B]
+    dx[g, L.X_GOV + 1] = (x[g, L.X_GOV + 0] - x[g, L.X_GOV + 1]) / gp[g, C_TF]
+    ecr = gp[g, C_ECR]
     if ecr > 0.0:
         dx[g, L.X_GOV + 2] = (x[g, L.X_GOV + 1] - x[g, L.X_GOV + 2]) / ecr
         cb = x[g, L.X_GOV + 2]
     else:
         dx[g, L.X_GOV + 2] = 0.0
         cb = x[g, L.X_GOV + 1]
-    dx[g, L.X_GOV + 3] = (cb - x[g, L.X_GOV + 3]) / gp[g, L.G_RW_TCD]
-    tm = gp[g, L.G_RW_AF2] + gp[g, L.G_RW_BF2] * x[g, L.X_GOV + 3] + gp[g, L.G_RW_CF2] * (1.0 - omega)
+    dx[g, L.X_GOV + 3] = (cb - x[g, L.X_GOV + 3]) / gp[g, C_TCD]
+    tm = gp[g, C_AF2] + gp[g, C_BF2] * x[g, L.X_GOV + 3] + gp[g, C_CF2] * (1.0 - omega)
     return tm * gp[g, L.G_KT]
 
 
 def rowen_power_lags(gov) -> float:
     """s: the lags of ROWEN's power path (valve B, fuel system TF, combustion ECR, compressor
     discharge TCD), summed: how fast a power reference of the turbine can be followed."""
-    return float(gov[L.G_RW_B] + gov[L.G_RW_TF] + gov[L.G_RW_ECR] + gov[L.G_RW_TCD])
+    return float(gov[C_B] + gov[C_TF] + gov[C_ECR] + gov[C_TCD])
 
 
 def active_states(row, mp, gon) -> dict:
@@ -138,4 +150,4 @@ def active_states(row, mp, gon) -> dict:
     state index within the block -> boolean mask (B, ng) from the batched family rows ``row``,
     machine rows ``mp`` and connection flags ``gon``."""
     on = np.ones(row.shape[:2], dtype=bool)
-    return {0: on, 1: on, 2: row[:, :, L.G_RW_ECR] > 0.0, 3: on}
+    return {0: on, 1: on, 2: row[:, :, C_ECR] > 0.0, 3: on}

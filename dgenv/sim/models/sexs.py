@@ -9,6 +9,9 @@ Source: PSS/E Model Library, SEXS; ANDES ``andes/models/exciter/sexs.py``. Block
 Lead-lag realisation: ``TB*LL' = vi - LL``, ``y = TATB*vi + (1 - TATB)*LL``. The anti-windup
 lag stops integrating at a limit when its input pushes outward and is clamped to the limits
 after every step (ANDES ``LagAntiWindup``). Units: pu voltages, s.
+
+Parameter row: the exciter family's common columns (``layout.E_TYPE``, ``E_VREF``, ``E_VF0``),
+then SEXS's own, named ``C_<field>`` here.
 """
 
 import numpy as np
@@ -16,6 +19,9 @@ import numpy as np
 from .. import layout as L
 from ..jit import jit
 from .base import Andes, Link, ModelSpec, Param
+
+# SEXS's own columns of the exciter row, after the family's common ones (columns 3-8)
+C_TATB, C_TB, C_K, C_TE, C_EMIN, C_EMAX = range(L.E_VF0 + 1, L.E_VF0 + 7)
 
 SPEC = ModelSpec(
     name="SEXS",
@@ -33,8 +39,8 @@ SPEC = ModelSpec(
     extra_check=lambda r: "EMIN must be < EMAX" if not r["EMIN"] < r["EMAX"] else None,
     family="exc",
     typed=True,
-    columns={"TATB": L.E_SEXS_TATB, "TB": L.E_SEXS_TB, "K": L.E_SEXS_K, "TE": L.E_SEXS_TE,
-             "EMIN": L.E_SEXS_EMIN, "EMAX": L.E_SEXS_EMAX, "vref": L.E_VREF},
+    columns={"TATB": C_TATB, "TB": C_TB, "K": C_K, "TE": C_TE,
+             "EMIN": C_EMIN, "EMAX": C_EMAX, "vref": L.E_VREF},
     states={0: "ll", 1: "efd"},
     lags=("TE", "TB"),
     andes=Andes("SEXS", ('idx', 'u', 'name', 'syn', 'TATB', 'TB', 'K', 'TE', 'EMIN', 'EMAX'),
@@ -45,17 +51,17 @@ SPEC = ModelSpec(
 def exciter_row(rec: dict) -> np.ndarray:
     row = np.zeros(L.N_EXC)
     row[L.E_TYPE] = SPEC.code
-    row[L.E_SEXS_TATB], row[L.E_SEXS_TB], row[L.E_SEXS_K] = rec["TATB"], rec["TB"], rec["K"]
-    row[L.E_SEXS_TE], row[L.E_SEXS_EMIN], row[L.E_SEXS_EMAX] = rec["TE"], rec["EMIN"], rec["EMAX"]
+    row[C_TATB], row[C_TB], row[C_K] = rec["TATB"], rec["TB"], rec["K"]
+    row[C_TE], row[C_EMIN], row[C_EMAX] = rec["TE"], rec["EMIN"], rec["EMAX"]
     return row
 
 
 def init_states(row: np.ndarray, vf0: float, vt0: float, xadifd0: float, name: str):
     """States ``[LL, LAW, 0, 0]`` and ``vref`` that hold ``vf0`` at terminal voltage ``vt0``
     (``xadifd0``, the field current, does not enter SEXS)."""
-    if not row[L.E_SEXS_EMIN] <= vf0 <= row[L.E_SEXS_EMAX]:
+    if not row[C_EMIN] <= vf0 <= row[C_EMAX]:
         raise ValueError(f"SEXS {name}: initial field voltage {vf0:.4f} outside [EMIN, EMAX]")
-    vi = vf0 / row[L.E_SEXS_K]
+    vi = vf0 / row[C_K]
     row[L.E_VREF] = vt0 + vi
     return np.array([vi, vf0, 0.0, 0.0])
 
@@ -64,12 +70,12 @@ def init_states(row: np.ndarray, vf0: float, vt0: float, xadifd0: float, name: s
 def derivatives(x, dx, g, ep, mp, vt, vs, id_):
     """Exciter state derivatives; returns the field voltage ``vf``."""
     vi = ep[g, L.E_VREF] - vt + vs
-    tatb = ep[g, L.E_SEXS_TATB]
-    dx[g, L.X_EXC + 0] = (vi - x[g, L.X_EXC + 0]) / ep[g, L.E_SEXS_TB]
+    tatb = ep[g, C_TATB]
+    dx[g, L.X_EXC + 0] = (vi - x[g, L.X_EXC + 0]) / ep[g, C_TB]
     y = tatb * vi + (1.0 - tatb) * x[g, L.X_EXC + 0]
-    f = (ep[g, L.E_SEXS_K] * y - x[g, L.X_EXC + 1]) / ep[g, L.E_SEXS_TE]
-    if ((x[g, L.X_EXC + 1] >= ep[g, L.E_SEXS_EMAX] and f > 0.0)
-            or (x[g, L.X_EXC + 1] <= ep[g, L.E_SEXS_EMIN] and f < 0.0)):
+    f = (ep[g, C_K] * y - x[g, L.X_EXC + 1]) / ep[g, C_TE]
+    if ((x[g, L.X_EXC + 1] >= ep[g, C_EMAX] and f > 0.0)
+            or (x[g, L.X_EXC + 1] <= ep[g, C_EMIN] and f < 0.0)):
         f = 0.0
     dx[g, L.X_EXC + 1] = f
     dx[g, L.X_EXC + 2] = 0.0
@@ -80,10 +86,10 @@ def derivatives(x, dx, g, ep, mp, vt, vs, id_):
 @jit(inline="always")
 def clamp(x, g, ep):
     """Hold the anti-windup state inside its limits (after each step)."""
-    if x[g, L.X_EXC + 1] > ep[g, L.E_SEXS_EMAX]:
-        x[g, L.X_EXC + 1] = ep[g, L.E_SEXS_EMAX]
-    elif x[g, L.X_EXC + 1] < ep[g, L.E_SEXS_EMIN]:
-        x[g, L.X_EXC + 1] = ep[g, L.E_SEXS_EMIN]
+    if x[g, L.X_EXC + 1] > ep[g, C_EMAX]:
+        x[g, L.X_EXC + 1] = ep[g, C_EMAX]
+    elif x[g, L.X_EXC + 1] < ep[g, C_EMIN]:
+        x[g, L.X_EXC + 1] = ep[g, C_EMIN]
 
 
 def active_states(row, mp, gon) -> dict:

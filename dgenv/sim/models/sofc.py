@@ -35,6 +35,11 @@ at initialisation so that the steady modulation index is ``m0``.
 Disconnection during a fault: ``GenSwitch`` (the PCU integrators hold while it is off);
 resynchronised reconnection: ``Simulator.resynchronise`` puts the inverter angle back at the
 bus angle plus its pre-disconnection offset before the breaker closes.
+
+Machine slot: the machine family's common columns (``layout.M_M``, ``M_XD2`` = ``X``, ``M_FN``,
+``M_YNR``, ``M_YNI``, ``M_KIND``), then the fuel cell's own, named ``C_<field>`` here; its states
+are ``layout.X_DELTA`` (the power-PI integral ``xi_p``, the inverter angle in rad),
+``layout.X_OMEGA`` (held at 1) and its own, named ``X_<state>`` here.
 """
 
 import math
@@ -47,6 +52,16 @@ from .base import Link, MachineInit, ModelSpec, Param, PowerReference
 
 F_KMOL = 96485e3        # C/kmol
 R_KMOL = 8314.0         # J/(kmol K)
+
+# The SOFC's own columns of the machine row, after the family's common ones (columns 25-52; 22-24
+# are Motor3's): the stack, the PCU, then the ones set at initialisation (C_KR = N0/(4F),
+# C_KV = the inverter's voltage factor, the references, C_PBASE = the system base in W)
+(C_N0, C_T, C_E0, C_R, C_KR, C_KH2, C_KH2O, C_KO2, C_TH2, C_TH2O, C_TO2, C_RHO, C_TE, C_TF, C_UMAX, C_UMIN,
+ C_UOPT, C_KPP, C_KIP, C_KPV, C_KIV, C_TM, C_MMIN, C_MMAX, C_KV, C_PREF, C_VREF, C_PBASE) = range(25, 53)
+# The SOFC's own states of its machine slot, after X_DELTA and X_OMEGA: the modulation-PI integral,
+# the filtered P and V, the stack current (A), the hydrogen inflow (kmol/s), and the partial
+# pressures of H2, O2 and H2O (atm)
+X_XIV, X_PM, X_VM, X_I, X_QH2, X_PH2, X_PO2, X_PH2O = range(L.X_OMEGA + 1, L.X_OMEGA + 9)
 
 SPEC = ModelSpec(
     name="SOFC",
@@ -87,12 +102,12 @@ SPEC = ModelSpec(
         else ("mmin < m0 < mmax is required" if not r["mmin"] < r["m0"] < r["mmax"] else None)),
     family="mach",
     typed=True,
-    columns={"kp_p": L.M_FC_KPP, "ki_p": L.M_FC_KIP, "kp_v": L.M_FC_KPV, "ki_v": L.M_FC_KIV, "pref": L.M_FC_PREF,
-             "vref": L.M_FC_VREF},
-    states={L.X_DELTA: "xi_p", L.FC_XIV: "xi_v", L.FC_PM: "pm", L.FC_VM: "vm", L.FC_I: "i_fc",
-            L.FC_QH2: "q_h2", L.FC_PH2: "p_h2", L.FC_PO2: "p_o2", L.FC_PH2O: "p_h2o"},
+    columns={"kp_p": C_KPP, "ki_p": C_KIP, "kp_v": C_KPV, "ki_v": C_KIV, "pref": C_PREF,
+             "vref": C_VREF},
+    states={L.X_DELTA: "xi_p", X_XIV: "xi_v", X_PM: "pm", X_VM: "vm", X_I: "i_fc",
+            X_QH2: "q_h2", X_PH2: "p_h2", X_PO2: "p_o2", X_PH2O: "p_h2o"},
     # the real-power command; no lower limit of its own; the electrical and fuel-processor lags
-    power_reference=PowerReference(L.M_FC_PREF, lags=lambda m: float(m[L.M_FC_TE] + m[L.M_FC_TF])),
+    power_reference=PowerReference(C_PREF, lags=lambda m: float(m[C_TE] + m[C_TF])),
 )
 
 
@@ -110,28 +125,28 @@ def machine_row(rec: dict, sb: float) -> np.ndarray:
     y = 1.0 / complex(0.0, row[L.M_XD2])
     row[L.M_YNR], row[L.M_YNI] = y.real, y.imag
     row[L.M_FN] = 60.0
-    for col, key in ((L.M_FC_N0, "N0"), (L.M_FC_T, "T"), (L.M_FC_E0, "E0"), (L.M_FC_R, "r"),
-                     (L.M_FC_KH2, "KH2"), (L.M_FC_KH2O, "KH2O"), (L.M_FC_KO2, "KO2"), (L.M_FC_TH2, "tH2"),
-                     (L.M_FC_TH2O, "tH2O"), (L.M_FC_TO2, "tO2"), (L.M_FC_RHO, "rHO"), (L.M_FC_TE, "Te"),
-                     (L.M_FC_TF, "Tf"), (L.M_FC_UMAX, "Umax"), (L.M_FC_UMIN, "Umin"), (L.M_FC_UOPT, "Uopt"),
-                     (L.M_FC_KPP, "kp_p"), (L.M_FC_KIP, "ki_p"), (L.M_FC_KPV, "kp_v"), (L.M_FC_KIV, "ki_v"),
-                     (L.M_FC_TM, "Tm"), (L.M_FC_MMIN, "mmin"), (L.M_FC_MMAX, "mmax")):
+    for col, key in ((C_N0, "N0"), (C_T, "T"), (C_E0, "E0"), (C_R, "r"),
+                     (C_KH2, "KH2"), (C_KH2O, "KH2O"), (C_KO2, "KO2"), (C_TH2, "tH2"),
+                     (C_TH2O, "tH2O"), (C_TO2, "tO2"), (C_RHO, "rHO"), (C_TE, "Te"),
+                     (C_TF, "Tf"), (C_UMAX, "Umax"), (C_UMIN, "Umin"), (C_UOPT, "Uopt"),
+                     (C_KPP, "kp_p"), (C_KIP, "ki_p"), (C_KPV, "kp_v"), (C_KIV, "ki_v"),
+                     (C_TM, "Tm"), (C_MMIN, "mmin"), (C_MMAX, "mmax")):
         row[col] = rec[key]
-    row[L.M_FC_KR] = rec["N0"] / (4 * F_KMOL)
-    row[L.M_FC_PBASE] = sb * 1e6
+    row[C_KR] = rec["N0"] / (4 * F_KMOL)
+    row[C_PBASE] = sb * 1e6
     return row
 
 
 def steady_stack(row: np.ndarray, p_watt: float, name: str):
     """Stack current and states delivering ``p_watt``: ``(I, qH2, pH2, pO2, pH2O, Vfc)``."""
-    kr, uopt = row[L.M_FC_KR], row[L.M_FC_UOPT]
+    kr, uopt = row[C_KR], row[C_UOPT]
 
     def state(i):
         q = 2 * kr * i / uopt
-        ph2 = (q - 2 * kr * i) / row[L.M_FC_KH2]
-        po2 = (q / row[L.M_FC_RHO] - kr * i) / row[L.M_FC_KO2]
-        ph2o = 2 * kr * i / row[L.M_FC_KH2O]
-        v = _stack_voltage(row[L.M_FC_N0], row[L.M_FC_T], row[L.M_FC_E0], row[L.M_FC_R], ph2, po2, ph2o, i)
+        ph2 = (q - 2 * kr * i) / row[C_KH2]
+        po2 = (q / row[C_RHO] - kr * i) / row[C_KO2]
+        ph2o = 2 * kr * i / row[C_KH2O]
+        v = _stack_voltage(row[C_N0], row[C_T], row[C_E0], row[C_R], ph2, po2, ph2o, i)
         return q, ph2, po2, ph2o, v
 
     if p_watt <= 0:
@@ -153,37 +168,37 @@ def steady_stack(row: np.ndarray, p_watt: float, name: str):
 def init_states(row: np.ndarray, rec: dict, v: complex, s: complex):
     """States ``x[18]`` of a fuel cell injecting ``s`` (system base) at bus voltage ``v``."""
     name = rec["idx"]
-    i_dc, q, ph2, po2, ph2o, vfc = steady_stack(row, s.real * row[L.M_FC_PBASE], name)
+    i_dc, q, ph2, po2, ph2o, vfc = steady_stack(row, s.real * row[C_PBASE], name)
     i_ac = np.conj(s / v)
     e = v + 1j * row[L.M_XD2] * i_ac
-    row[L.M_FC_KV] = abs(e) / (rec["m0"] * vfc)
-    row[L.M_FC_PREF] = s.real
-    row[L.M_FC_VREF] = abs(v)
+    row[C_KV] = abs(e) / (rec["m0"] * vfc)
+    row[C_PREF] = s.real
+    row[C_VREF] = abs(v)
     x = np.zeros(L.NSTATE)
     x[L.X_DELTA] = np.angle(e)
     x[L.X_OMEGA] = 1.0
-    x[L.FC_XIV] = rec["m0"]
-    x[L.FC_PM] = s.real
-    x[L.FC_VM] = abs(v)
-    x[L.FC_I], x[L.FC_QH2], x[L.FC_PH2], x[L.FC_PO2], x[L.FC_PH2O] = i_dc, q, ph2, po2, ph2o
+    x[X_XIV] = rec["m0"]
+    x[X_PM] = s.real
+    x[X_VM] = abs(v)
+    x[X_I], x[X_QH2], x[X_PH2], x[X_PO2], x[X_PH2O] = i_dc, q, ph2, po2, ph2o
     return x
 
 
 @jit(inline="always")
 def _vfc(x, g, mp):
-    i = x[g, L.FC_I]
-    return mp[g, L.M_FC_N0] * (mp[g, L.M_FC_E0] + R_KMOL * mp[g, L.M_FC_T] / (2.0 * F_KMOL) * math.log(
-        x[g, L.FC_PH2] * math.sqrt(x[g, L.FC_PO2]) / x[g, L.FC_PH2O])) - mp[g, L.M_FC_R] * i
+    i = x[g, X_I]
+    return mp[g, C_N0] * (mp[g, C_E0] + R_KMOL * mp[g, C_T] / (2.0 * F_KMOL) * math.log(
+        x[g, X_PH2] * math.sqrt(x[g, X_PO2]) / x[g, X_PH2O])) - mp[g, C_R] * i
 
 
 @jit(inline="always")
 def internal_emf(x, g, mp):
     """Inverter voltage in the network frame and the frame rotation (as machines return)."""
-    pdc = _vfc(x, g, mp) * x[g, L.FC_I] / mp[g, L.M_FC_PBASE]
-    delta = x[g, L.X_DELTA] + mp[g, L.M_FC_KPP] * (pdc - x[g, L.FC_PM])
-    m = x[g, L.FC_XIV] + mp[g, L.M_FC_KPV] * (mp[g, L.M_FC_VREF] - x[g, L.FC_VM])
-    m = min(max(m, mp[g, L.M_FC_MMIN]), mp[g, L.M_FC_MMAX])
-    e = m * mp[g, L.M_FC_KV] * _vfc(x, g, mp)
+    pdc = _vfc(x, g, mp) * x[g, X_I] / mp[g, C_PBASE]
+    delta = x[g, L.X_DELTA] + mp[g, C_KPP] * (pdc - x[g, X_PM])
+    m = x[g, X_XIV] + mp[g, C_KPV] * (mp[g, C_VREF] - x[g, X_VM])
+    m = min(max(m, mp[g, C_MMIN]), mp[g, C_MMAX])
+    e = m * mp[g, C_KV] * _vfc(x, g, mp)
     ang = delta - 0.5 * math.pi
     return complex(e * math.cos(delta), e * math.sin(delta)), complex(math.cos(ang), -math.sin(ang))
 
@@ -197,33 +212,33 @@ def derivatives(x, dx, g, mp, id_, iq, te, p, vt, online, vf, tm):
     While the unit is disconnected (``online`` false) the PCU's integrators and measurement
     filters hold their values (no windup); the stack keeps following its set point.
     """
-    kr = mp[g, L.M_FC_KR]
-    i = x[g, L.FC_I]
-    q = x[g, L.FC_QH2]
+    kr = mp[g, C_KR]
+    i = x[g, X_I]
+    q = x[g, X_QH2]
     vfc = _vfc(x, g, mp)
-    demand = mp[g, L.M_FC_PREF] * mp[g, L.M_FC_PBASE] / vfc if vfc > 1.0 else 0.0
-    iref = min(max(demand, mp[g, L.M_FC_UMIN] * q / (2.0 * kr)), mp[g, L.M_FC_UMAX] * q / (2.0 * kr))
+    demand = mp[g, C_PREF] * mp[g, C_PBASE] / vfc if vfc > 1.0 else 0.0
+    iref = min(max(demand, mp[g, C_UMIN] * q / (2.0 * kr)), mp[g, C_UMAX] * q / (2.0 * kr))
     if online:
-        dx[g, L.X_DELTA] = mp[g, L.M_FC_KIP] * (vfc * i / mp[g, L.M_FC_PBASE] - x[g, L.FC_PM])
-        dx[g, L.FC_XIV] = mp[g, L.M_FC_KIV] * (mp[g, L.M_FC_VREF] - x[g, L.FC_VM])
-        dx[g, L.FC_PM] = (p - x[g, L.FC_PM]) / mp[g, L.M_FC_TM]
-        dx[g, L.FC_VM] = (vt - x[g, L.FC_VM]) / mp[g, L.M_FC_TM]
+        dx[g, L.X_DELTA] = mp[g, C_KIP] * (vfc * i / mp[g, C_PBASE] - x[g, X_PM])
+        dx[g, X_XIV] = mp[g, C_KIV] * (mp[g, C_VREF] - x[g, X_VM])
+        dx[g, X_PM] = (p - x[g, X_PM]) / mp[g, C_TM]
+        dx[g, X_VM] = (vt - x[g, X_VM]) / mp[g, C_TM]
     else:
         dx[g, L.X_DELTA] = 0.0
-        dx[g, L.FC_XIV] = 0.0
-        dx[g, L.FC_PM] = 0.0
-        dx[g, L.FC_VM] = 0.0
+        dx[g, X_XIV] = 0.0
+        dx[g, X_PM] = 0.0
+        dx[g, X_VM] = 0.0
     dx[g, L.X_OMEGA] = 0.0
-    dx[g, L.FC_I] = (iref - i) / mp[g, L.M_FC_TE]
-    dx[g, L.FC_QH2] = (2.0 * kr * demand / mp[g, L.M_FC_UOPT] - q) / mp[g, L.M_FC_TF]
-    dx[g, L.FC_PH2] = ((q - 2.0 * kr * i) / mp[g, L.M_FC_KH2] - x[g, L.FC_PH2]) / mp[g, L.M_FC_TH2]
-    dx[g, L.FC_PO2] = ((q / mp[g, L.M_FC_RHO] - kr * i) / mp[g, L.M_FC_KO2] - x[g, L.FC_PO2]) / mp[g, L.M_FC_TO2]
-    dx[g, L.FC_PH2O] = (2.0 * kr * i / mp[g, L.M_FC_KH2O] - x[g, L.FC_PH2O]) / mp[g, L.M_FC_TH2O]
-    for k in range(L.FC_PH2O + 1, L.NSTATE):
+    dx[g, X_I] = (iref - i) / mp[g, C_TE]
+    dx[g, X_QH2] = (2.0 * kr * demand / mp[g, C_UOPT] - q) / mp[g, C_TF]
+    dx[g, X_PH2] = ((q - 2.0 * kr * i) / mp[g, C_KH2] - x[g, X_PH2]) / mp[g, C_TH2]
+    dx[g, X_PO2] = ((q / mp[g, C_RHO] - kr * i) / mp[g, C_KO2] - x[g, X_PO2]) / mp[g, C_TO2]
+    dx[g, X_PH2O] = (2.0 * kr * i / mp[g, C_KH2O] - x[g, X_PH2O]) / mp[g, C_TH2O]
+    for k in range(X_PH2O + 1, L.NSTATE):
         dx[g, k] = 0.0
 
 
-PHYSICAL_STATES = (L.FC_I, L.FC_QH2, L.FC_PH2, L.FC_PO2, L.FC_PH2O)
+PHYSICAL_STATES = (X_I, X_QH2, X_PH2, X_PO2, X_PH2O)
 """The stack's states (A, kmol/s, atm): the linearisation scales their perturbation by their size."""
 
 
@@ -233,7 +248,7 @@ def active_states(row, mp, gon) -> dict:
     family rows ``row``, machine rows ``mp`` and connection flags ``gon``."""
     on = np.ones(mp.shape[:2], dtype=bool)
     out = {k: on for k in PHYSICAL_STATES}
-    out.update({k: gon > 0 for k in (L.X_DELTA, L.FC_XIV, L.FC_PM, L.FC_VM)})
+    out.update({k: gon > 0 for k in (L.X_DELTA, X_XIV, X_PM, X_VM)})
     return out
 
 
@@ -248,9 +263,9 @@ def init_slot(rec: dict, system) -> MachineInit:
 def reconcile(system, g: int, vt: float, pe: float) -> None:
     """Re-reference slot ``g`` to the dynamic network solution at t = 0 (terminal voltage ``vt``,
     power ``pe``): the power and voltage references, their measurements and the stack."""
-    system.mach[g, L.M_FC_PREF] = pe
-    system.mach[g, L.M_FC_VREF] = vt
-    system.x0[g, L.FC_PM] = pe
-    system.x0[g, L.FC_VM] = vt
-    stack = steady_stack(system.mach[g], pe * system.mach[g, L.M_FC_PBASE], system.gen_ids[g])
+    system.mach[g, C_PREF] = pe
+    system.mach[g, C_VREF] = vt
+    system.x0[g, X_PM] = pe
+    system.x0[g, X_VM] = vt
+    stack = steady_stack(system.mach[g], pe * system.mach[g, C_PBASE], system.gen_ids[g])
     system.x0[g, list(PHYSICAL_STATES)] = stack[:5]
