@@ -16,8 +16,9 @@ def test_train_bench_record():
     assert res["task"] == "ieee37_2mt_v0" and res["budget_agent_steps"] == 512 and res["hidden"] == [64, 64]
     assert res["native"]["agent_steps"] >= 512 and res["sb3"]["agent_steps"] >= 512
     assert res["native_agent_steps_per_s"] > 0 and res["sb3_agent_steps_per_s"] > 0
-    assert res["ratio_native_vs_sb3"] == pytest.approx(res["native_agent_steps_per_s"] / res["sb3_agent_steps_per_s"],
-                                                       rel=0.01)
+    # the record rounds the ratio to two decimals (and the rates themselves)
+    ratio = res["native_agent_steps_per_s"] / res["sb3_agent_steps_per_s"]
+    assert res["ratio_native_vs_sb3"] == pytest.approx(ratio, rel=0.01, abs=0.006)
     assert res["sb3"]["ppo"]["policy_kwargs"] == {"net_arch": [64, 64]}
     assert res["machine"]["cores"] >= 1 and len(res["load_avg"]) == 2
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..sim import layout as L
 from ..sim.engine import ST_OK, ST_PARKED, STEP_CANDIDATES, Simulator, choose_step, initial_outputs
+from ..sim.models import by_group
 from . import core_kernels as kernels
 from .defaults import CASE_BUS_TIE
 from .observation import ObservationSpec
@@ -848,7 +849,7 @@ _PSS3_COLS = [_IEEEST[f] for f in ("T1", "T2", "T3", "T4", "KS", "u")]
 
 
 def _machine_model(case, gid) -> str:
-    for m in ("GENROU", "GENCLS"):
+    for m in by_group("synchronous"):
         if any(r["idx"] == gid for r in case.records(m)):
             return m
     raise KeyError(f"machine {gid!r} not in case {case.name}")

@@ -56,6 +56,7 @@ import numpy as np
 
 from ..baselines.gpso import PSS_BOUNDS
 from ..sim import layout as L
+from ..sim.models import by_group
 from ..sim.models.ieeest import from_ks_gamma_sigma
 
 N_DEFAULT = 5
@@ -130,14 +131,14 @@ def agent_controllers(system) -> dict:
     case = system.case
     out = {}
     pss_of = {}
-    exciters = {r["idx"]: r["syn"] for m in ("SEXS", "EXST1") for r in case.records(m)}
+    exciters = {r["idx"]: r["syn"] for m in by_group("exciter") for r in case.records(m)}
     for r in case.records("IEEEST"):
         pss_of[exciters.get(r["avr"])] = r["idx"]
     for g, gid in enumerate(system.gen_ids):
         kind = system.mach[g, L.M_KIND]
         if kind == L.MACH_SOFC:
             out[gid] = ("SOFC", gid, g)
-        elif kind in (L.MACH_GENROU, L.MACH_GENCLS) and gid in pss_of:
+        elif g < system.n_sync and gid in pss_of:
             out[gid] = ("IEEEST", pss_of[gid], g)
     if not out:
         raise ValueError(f"case {case.name}: no DG with a stabiliser or a fuel cell, so no agent")
