@@ -74,6 +74,7 @@ import scipy.linalg
 
 from .atomic import write_text_atomic
 from .sim import layout as L
+from .sim.dispatch import OUT_COLUMNS
 from .sim.jit import jit
 from .sim.kernel import _evaluate, zip_scratch
 from .sim.models import BLOCKS, REGISTRY, block_start, by_family, by_group, controlled_machines, module, slot_states
@@ -92,7 +93,7 @@ ZERO_TOL = 1e-3          # |lambda| below this (1/s) is a zero mode
 NONSMOOTH_TOL = 1e-2     # |forward - backward| / row scale above this flags a kink
 FREQ_BAND = (0.1, 3.0)   # Hz, electromechanical band for the damping objective
 _MAX_ROWS = 40000        # perturbed states per compiled call
-_REC_COLS = 8            # columns of the kernel's per-machine record buffer ``out`` (it writes 3-4)
+_REC_COLS = OUT_COLUMNS  # columns of the kernel's per-machine buffer ``out``
 
 
 

@@ -63,7 +63,7 @@ def test_the_kept_zip_inverse_gives_the_fresh_newton_solution(cases):
     args = (x, sim.mach[0], sim.exc[0], sim.pss[0], sim.gov[0], zp[c], vcp[c], gonp[c], sys_.zip_si, sys_.zip_sp,
             zsp[c], sys_.zip_vmin)
     dx_chord = np.zeros_like(x)
-    K._evaluate(*args, dx_chord, iinj, v, nw, np.zeros((sys_.ng, 4)))
+    K._evaluate(*args, dx_chord, iinj, v, nw, np.zeros((sys_.ng, K.OUT_COLUMNS)))
     dx_fresh = sim.derivatives(0)                                     # fresh scratch: Newton from zero currents
     assert np.abs(dx_fresh).max() > 1e-2                              # far from equilibrium
     scale = np.maximum(np.abs(dx_fresh), 1.0)
@@ -71,5 +71,5 @@ def test_the_kept_zip_inverse_gives_the_fresh_newton_solution(cases):
     iinj, v, nw = (w[0].copy() for w in sim._work[:3])
     iinj[sys_.ng:sys_.ng + sys_.zip_si.shape[0]] *= 1.3                # a start 30 % off: chord, then Newton
     dx_far = np.zeros_like(x)
-    K._evaluate(*args, dx_far, iinj, v, nw, np.zeros((sys_.ng, 4)))
+    K._evaluate(*args, dx_far, iinj, v, nw, np.zeros((sys_.ng, K.OUT_COLUMNS)))
     assert np.max(np.abs(dx_far - dx_fresh) / scale) < 1e-9

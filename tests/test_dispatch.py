@@ -34,13 +34,13 @@ def test_kernel_imports_no_model_module():
 
 def test_source_dispatches_every_typed_model_by_its_code():
     text = dispatch.source()
-    for family, fn in (("exc", "exciter"), ("gov", "governor")):
-        body = text.split(f"def {fn}(")[1].split("\n\n\n")[0]
+    body = text.split("def derivatives(")[1].split("\n\n\n")[0]
+    for family in ("exc", "gov"):
         for name in by_family(family):
             spec = REGISTRY[name]
             if spec.typed:
                 assert f"code == {spec.code}:" in body, name
-    body = text.split("def machine(")[1].split("\n\n\n")[0]
+                assert f"_{name.lower()}.derivatives(" in body, name
     for name in by_family("mach"):                      # the last kernel is the branch of last resort
         kernel = getattr(dispatch.module(name), "KERNEL", dispatch.module(name)).__name__.rsplit(".", 1)[-1]
         assert f"_{kernel}.derivatives(" in body, name

@@ -24,6 +24,11 @@ States a model leaves below its block's length get zero derivatives from the dis
 whose exciter or governor row carries no type code gets the constant field voltage
 ``E_VF0`` or torque ``G_TM0`` its machine was initialised with.
 
+The model calls of ``derivatives`` are written out in place, one loop over the slots, not calls
+of per-family functions: each further level of inlined functions with array arguments costs
+about 10 % of the kernel's speed (measured: 1.54 ms for a 5 s run of ``ieee37_3mt`` without
+prime movers with the chains in place, 1.74-1.91 ms with per-family or per-slot functions).
+
 The source is written once per content into numba's cache directory (the name carries a hash
 of the text, so two versions never share a file) and imported from there, so that numba can
 cache what it compiles from it. :func:`source` returns it for reading.
@@ -43,6 +48,10 @@ from . import layout as L
 from .models import REGISTRY, by_family, controlled_machines, module, slot_layout, state_count
 
 _MODULE = "dgenv.sim._device_dispatch"
+OUT_COLUMNS = 7
+"""Columns of the per-slot network solution ``out`` the kernel fills and the device equations
+read: terminal voltage, electrical power, speed, reactive power, d- and q-axis current and
+electrical torque (pu, system base)."""
 _MACHINE_ARGS = "x, dx, g, mp, id_, iq, te, pe, vt, online, vf, tm"
 
 
@@ -94,31 +103,34 @@ def _machines(lay) -> list:
              '    """The EMF and frame rotation of the machine in slot ``g``."""',
              f"    kind = mp[g, {L.M_KIND}]"]
     groups = _codes_by_kernel("mach")
-    for mod, names in groups[:-1]:
-        lines += [f"    if {_test('kind', names)}:", f"        return {_alias(mod)}.internal_emf(x, g, mp)"]
-    lines += [f"    return {_alias(groups[-1][0])}.internal_emf(x, g, mp)", "", ""]
+    for i, (mod, names) in enumerate(groups[:-1]):
+        lines += [f"    {'if' if i == 0 else 'elif'} {_test('kind', names)}:",
+                  f"        e, rot = {_alias(mod)}.internal_emf(x, g, mp)"]
+    lines += ["    else:" if len(groups) > 1 else "    if True:",
+              f"        e, rot = {_alias(groups[-1][0])}.internal_emf(x, g, mp)", "    return e, rot", "", ""]
     lines += ["@jit(inline='always')",
-              "def machine(x, dx, g, mp, ep, pp, gp, id_, iq, te, pe, vt, omega, online):",
-              '    """State derivatives of slot ``g``: its machine and, for a machine they drive, its'
-              ' controllers."""',
-              f"    kind = mp[g, {L.M_KIND}]"]
+              "def derivatives(x, dx, mp, ep, pp, gp, gon, out):",
+              '    """State derivatives of every slot: its machine and, for a machine they drive, its'
+              ' controllers, from the network solution in ``out``."""',
+              "    for g in range(x.shape[0]):",
+              "        vt, pe, omega, id_, iq, te = out[g, 0], out[g, 1], out[g, 2], out[g, 4], out[g, 5], out[g, 6]",
+              "        online = gon[g] > 0.0",
+              f"        kind = mp[g, {L.M_KIND}]"]
     for i, (mod, names) in enumerate(groups):
         last = i == len(groups) - 1
-        ind = "    " if last else "        "
-        if not last:
-            lines.append(f"    if {_test('kind', names)}:")
+        ind = "            "
+        lines.append("        else:" if last and i else f"        {'if' if i == 0 else 'elif'} {_test('kind', names)}:")
         if all(n in ctrl for n in names):
-            lines += [f"{ind}vs = stabiliser(x, dx, g, pp, omega, vt)",
-                      f"{ind}vf = exciter(x, dx, g, ep, mp, vt, vs, id_)",
-                      f"{ind}tm = governor(x, dx, g, gp, omega, pe, online)",
-                      f"{ind}{_alias(mod)}.derivatives({_MACHINE_ARGS})"]
+            lines += _controller("pss", "vs", "x, dx, g, pp, omega, vt", "0.0", lay, ind)
+            lines += _controller("exc", "vf", "x, dx, g, ep, mp, vt, vs, id_", f"ep[g, {L.E_VF0}]", lay, ind)
+            lines += _controller("gov", "tm", "x, dx, g, gp, omega, pe, online", f"gp[g, {L.G_TM0}]", lay, ind)
+            lines.append(f"{ind}{_alias(mod)}.derivatives({_MACHINE_ARGS})")
             lines += _zero_tail(ind, "0", max(state_count(n) for n in names), lay["BLOCK_LENGTH"]["mach"])
         elif not any(n in ctrl for n in names):
             lines += [f"{ind}vf = 0.0", f"{ind}tm = 0.0", f"{ind}{_alias(mod)}.derivatives({_MACHINE_ARGS})"]
             lines += _zero_tail(ind, "0", max(state_count(n) for n in names), lay["NSTATE"])
         else:
             raise ValueError(f"models {names} share compiled functions but not their controllers")
-        lines.append(f"{ind}return")
     lines += ["", ""]
     lines += ["@jit(inline='always')", "def speed_guarded(mp, g):",
               '    """Whether the machine in slot ``g`` is synchronous (its speed is guarded)."""',
@@ -128,26 +140,27 @@ def _machines(lay) -> list:
     return lines
 
 
-def _controller(family: str, fn: str, args: str, ret: str, none: str, lay) -> list:
-    """Dispatch function ``fn`` of a controller family; ``none``: the value without a model."""
+def _controller(family: str, target: str, args: str, none: str, lay, ind: str) -> list:
+    """The lines, at indent ``ind``, that compute ``target`` (the family's output) and write its
+    state derivatives for slot ``g``: an ``if``/``elif`` chain over the family's type codes
+    (written out, not a function call: a chain in place compiles to faster code than a call to an
+    inlined function with several returns), ``none`` where the row has no model."""
     start = {"exc": "L.X_EXC", "pss": "L.X_PSS", "gov": "L.X_GOV"}[family]
     length = lay["BLOCK_LENGTH"][family]
-    lines = ["@jit(inline='always')", f"def {fn}({args}):",
-             f'    """The {fn} of slot ``g``: its state derivatives; returns {ret}."""']
     names = _dynamic(family)
     if names and not any(REGISTRY[n].typed for n in names):
         if len(names) > 1:
             raise ValueError(f"{family} models {names} need type codes (typed=True) to be told apart")
-        lines.append(f"    out = {_alias(_kernel_module(names[0]))}.derivatives({args})")
-        lines += _zero_tail("    ", start, state_count(names[0]), length)
-        return lines + ["    return out", "", ""]
-    lines.append(f"    code = {args.split(', ')[3]}[g, {L.TYPE_COLUMN[family]}]")
-    for mod, group in _codes_by_kernel(family):
-        lines += [f"    if {_test('code', group)}:", f"        out = {_alias(mod)}.derivatives({args})"]
-        lines += _zero_tail("        ", start, max(state_count(n) for n in group), length)
-        lines.append("        return out")
-    lines += _zero_tail("    ", start, 0, length)
-    return lines + [f"    return {none}", "", ""]
+        lines = [f"{ind}{target} = {_alias(_kernel_module(names[0]))}.derivatives({args})"]
+        return lines + _zero_tail(ind, start, state_count(names[0]), length)
+    row = args.split(", ")[3]
+    lines = [f"{ind}code = {row}[g, {L.TYPE_COLUMN[family]}]"]
+    for i, (mod, group) in enumerate(_codes_by_kernel(family)):
+        lines += [f"{ind}{'if' if i == 0 else 'elif'} {_test('code', group)}:",
+                  f"{ind}    {target} = {_alias(mod)}.derivatives({args})"]
+        lines += _zero_tail(ind + "    ", start, max(state_count(n) for n in group), length)
+    lines += [f"{ind}else:", f"{ind}    {target} = {none}"]
+    return lines + _zero_tail(ind + "    ", start, 0, length)
 
 
 def _clamp_and_rates() -> list:
@@ -192,11 +205,6 @@ def source() -> str:
             "from dgenv.sim.jit import jit"]
     head += [f"from {m.__package__} import {m.__name__.rsplit('.', 1)[-1]} as {_alias(m)}" for m in mods]
     body = _machines(lay)
-    body += _controller("pss", "stabiliser", "x, dx, g, pp, omega, vt", "the output ``vs``", "0.0", lay)
-    body += _controller("exc", "exciter", "x, dx, g, ep, mp, vt, vs, id_", "the field voltage ``vf``",
-                        f"ep[g, {L.E_VF0}]", lay)
-    body += _controller("gov", "governor", "x, dx, g, gp, omega, pe, online",
-                        "the mechanical torque (system base)", f"gp[g, {L.G_TM0}]", lay)
     body += _clamp_and_rates()
     return "\n".join(head + ["", ""] + body)
 
@@ -230,5 +238,6 @@ def _load():
 
 
 compiled = sys.modules.get(_MODULE) or _load()
-"""The generated module: ``machine_emf``, ``machine``, ``speed_guarded``, ``stabiliser``,
-``exciter``, ``governor``, ``clamp``, ``exponential_rate`` and ``EXPONENTIAL_STATE``."""
+"""The generated module: ``machine_emf``, ``derivatives`` (every slot's machine and controllers,
+the family chains written out in one loop), ``speed_guarded``, ``clamp``, ``exponential_rate``
+and ``EXPONENTIAL_STATE``."""

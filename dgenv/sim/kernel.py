@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 
 from . import layout as L
-from .dispatch import compiled as D
+from .dispatch import OUT_COLUMNS, compiled as D
 from .etd import etd_coefficients
 from .jit import jit
 from .models.loads import zip_injection, zip_injection_jacobian
@@ -177,7 +177,7 @@ def work_arrays(batch: int, ng: int, nz: int) -> tuple:
             np.zeros((batch, ninj + ng + 2 * nz), dtype=np.complex128),
             np.zeros((batch, 2 * nz + 1, 4 * nz + 3)),
             np.zeros((batch, 6, ng, max(L.NSTATE, 11))),      # w[5][:, :11] holds the ETD scratch
-            np.zeros((batch, ng, 4)),
+            np.zeros((batch, ng, OUT_COLUMNS)),
             np.zeros((batch, ng)))
 
 
@@ -200,7 +200,8 @@ def zip_scratch(ng, ninj, nz):
 
 @jit(inline="always")
 def _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out):
-    """State derivatives ``dx`` of one scenario. ``out[g] = (vt, pe, omega, qe)`` for recording.
+    """State derivatives ``dx`` of one scenario. ``out[g] = (vt, pe, omega, qe, id, iq, te)``: the
+    first four for recording, all seven for the device equations.
 
     ``iinj``, ``v``, ``nw``: scratch from :func:`zip_scratch` (``iinj`` carries the load
     currents from one evaluation to the next as the ZIP solution's start, ``nw`` the kept
@@ -260,8 +261,11 @@ def _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vm
         out[g, 1] = pe
         out[g, 2] = omega
         out[g, 3] = sg.imag
-        if derivs:
-            D.machine(x, dx, g, mp, ep, pp, gp, id_, iq, te, pe, vt, omega, gon[g] > 0.0)
+        out[g, 4] = id_
+        out[g, 5] = iq
+        out[g, 6] = te
+    if derivs:
+        D.derivatives(x, dx, mp, ep, pp, gp, gon, out)
 
 
 @jit
@@ -509,7 +513,7 @@ def derivatives_at(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin):
     """State derivatives of one scenario (for checks of the initialisation)."""
     dx = np.zeros_like(x)
     iinj, v, nw = zip_scratch(x.shape[0], z.shape[0], zsi.shape[0])
-    out = np.zeros((x.shape[0], 4))
+    out = np.zeros((x.shape[0], OUT_COLUMNS))
     _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out)
     return dx
 
@@ -521,6 +525,6 @@ def record_point(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, zo, vco,
     ng = x.shape[0]
     dx = np.empty_like(x)
     iinj, v, nw = zip_scratch(ng, z.shape[0], zsi.shape[0])
-    out = np.zeros((ng, 4))
+    out = np.zeros((ng, OUT_COLUMNS))
     _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out)
     _record(0, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)
