@@ -3,6 +3,7 @@
 laterals (buses 26, 31, 35)."""
 
 import importlib
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ def test_every_task_module_is_made_from_its_profile(info):
     assert cls.__module__ == mod.__name__ and cls.CASE == info.case
     assert mod.parallel_env().metadata["name"] == info.name
     assert PROFILES[info.case].title.split(",")[0] in mod.__doc__
+    assert pickle.loads(pickle.dumps(cls)) is cls                   # the class pickles by its module
 
 
 def test_an_unknown_task_is_still_an_import_error():
