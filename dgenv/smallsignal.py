@@ -77,7 +77,17 @@ from .sim import layout as L
 from .sim.dispatch import OUT_COLUMNS
 from .sim.jit import jit
 from .sim.kernel import _evaluate, zip_scratch
-from .sim.models import BLOCKS, REGISTRY, block_start, by_family, by_group, controlled_machines, module, slot_states
+from .sim.models import (
+    BLOCKS,
+    REGISTRY,
+    block_start,
+    by_family,
+    by_group,
+    controlled_machines,
+    kernel_module,
+    module,
+    slot_states,
+)
 
 __all__ = [
     "SmallSignalResult", "NotAtEquilibriumError", "linearise", "linearise_batch", "eigen_analysis",
@@ -209,11 +219,6 @@ def _points(target, scenarios=None, without=()) -> _Points:
 # active states and names
 
 
-def _kernel(name: str):
-    mod = module(name)
-    return getattr(mod, "KERNEL", mod)
-
-
 def _mask_arrays(mp, ep, pp, gp, gon) -> np.ndarray:
     """Active-state mask (B, ng, NSTATE) from batched parameter rows and connection flags (B, ng):
     the union of each model's ``active_states`` on the slots whose rows are of that model
@@ -226,7 +231,7 @@ def _mask_arrays(mp, ep, pp, gp, gon) -> np.ndarray:
     for family in BLOCKS:
         row, k0 = rows[family], block_start(family)
         for name in by_family(family):
-            spec, mod = REGISTRY[name], _kernel(name)
+            spec, mod = REGISTRY[name], kernel_module(name)
             if not hasattr(mod, "active_states"):
                 continue
             sel = np.ones((bsz, ng), dtype=bool) if family == "mach" else driven.copy()

@@ -9,7 +9,15 @@ from pathlib import Path
 import pytest
 
 from dgenv.sim import dispatch, layout as L
-from dgenv.sim.models import REGISTRY, by_family, controlled_machines, slot_layout, slot_states, state_count
+from dgenv.sim.models import (
+    REGISTRY,
+    by_family,
+    controlled_machines,
+    kernel_module,
+    slot_layout,
+    slot_states,
+    state_count,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_NAMES = ("SEXS", "EXST1", "IEEEST", "GAST", "ROWEN", "GENROU", "GENCLS", "SOFC", "Motor3", "LFPI", "RGOV",
@@ -42,7 +50,7 @@ def test_source_dispatches_every_typed_model_by_its_code():
                 assert f"code == {spec.code}:" in body, name
                 assert f"_{name.lower()}.derivatives(" in body, name
     for name in by_family("mach"):                      # the last kernel is the branch of last resort
-        kernel = getattr(dispatch.module(name), "KERNEL", dispatch.module(name)).__name__.rsplit(".", 1)[-1]
+        kernel = kernel_module(name).__name__.rsplit(".", 1)[-1]
         assert f"_{kernel}.derivatives(" in body, name
     compile(text, "device_dispatch.py", "exec")
 

@@ -132,6 +132,10 @@ _FEEDER_GRID = tuple(product((0.8, 1.0, 1.2), (0.8, 1.0, 1.2), (1.0, 2.0, 3.0)))
 _FEEDER_GRID_95 = tuple(product((0.8, 1.0, 1.2), (0.8, 1.0, 1.05), (1.0, 2.0, 3.0)))
 # test-ood: load 0.6 / 1.4, dispatch 0.6, substation impedance 4 x, one combined stress
 _FEEDER_OOD = ((0.6, 1.0, 1.0), (1.4, 1.0, 1.0), (1.0, 0.6, 1.0), (1.0, 1.0, 4.0), (1.4, 1.05, 4.0))
+# also dispatch 1.25 (and the combined stress at 1.2): the MTs of ieee37_3mt and ieee37_3mt_ends
+# run at 78 % of their turbines
+_FEEDER_OOD_78 = ((0.6, 1.0, 1.0), (1.4, 1.0, 1.0), (1.0, 0.6, 1.0), (1.0, 1.25, 1.0), (1.0, 1.0, 4.0),
+                  (1.4, 1.2, 4.0))
 
 #: the profiles, in the order of the environments (and of every per-case table derived from them)
 PROFILES = {p.case: p for p in (
@@ -163,9 +167,7 @@ PROFILES = {p.case: p for p in (
         controller_db="controller_db_ieee37_3mt.json", classifier_agents=("MT1", "MT2", "MT3"),
         classifier_classes="table-b1",
         operating_points=_FEEDER_GRID,
-        # also dispatch 1.25: the MTs run at 78 % of their turbines
-        ood_points=((0.6, 1.0, 1.0), (1.4, 1.0, 1.0), (1.0, 0.6, 1.0), (1.0, 1.25, 1.0), (1.0, 1.0, 4.0),
-                    (1.4, 1.2, 4.0)),
+        ood_points=_FEEDER_OOD_78,
         ood_in_range_points=(NOMINAL, (0.8, 0.8, 2.0), (1.2, 1.2, 3.0)),
         named_sets=("table-4.8", "table-4.8-trip", "section-4.4.2"),
         sim_bench_line=(4, 5),
@@ -232,8 +234,7 @@ PROFILES = {p.case: p for p in (
         k_v1=5, pss_v1="the v0 default table (no controller database for this case)",
         classifier_classes="table-b1",
         operating_points=_FEEDER_GRID,
-        ood_points=((0.6, 1.0, 1.0), (1.4, 1.0, 1.0), (1.0, 0.6, 1.0), (1.0, 1.25, 1.0), (1.0, 1.0, 4.0),
-                    (1.4, 1.2, 4.0)),
+        ood_points=_FEEDER_OOD_78,
         ood_in_range_points=(NOMINAL, (0.8, 0.8, 2.0), (1.2, 1.2, 3.0)),
         speed_bench=False,
     ),

@@ -176,7 +176,7 @@ def work_arrays(batch: int, ng: int, nz: int) -> tuple:
     return (np.zeros((batch, ninj + ng), dtype=np.complex128),
             np.zeros((batch, ninj + ng + 2 * nz), dtype=np.complex128),
             np.zeros((batch, 2 * nz + 1, 4 * nz + 3)),
-            np.zeros((batch, 6, ng, max(L.NSTATE, 11))),      # w[5][:, :11] holds the ETD scratch
+            np.zeros((batch, 6, ng, max(L.NSTATE, 10))),      # w[5][:, :10] holds the ETD scratch
             np.zeros((batch, ng, OUT_COLUMNS)),
             np.zeros((batch, ng)))
 
@@ -292,7 +292,6 @@ def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, n
         for k in range(ns):
             xt[g, k] = x[g, k] + hh * k1[g, k]
         lam = D.exponential_rate(gp, g)
-        sc[g, 10] = lam
         if lam >= 0.0:
             e1, q, f1, f2, f3 = etd_coefficients(-lam * h, h)
             sc[g, 0], sc[g, 1], sc[g, 2], sc[g, 3], sc[g, 4] = e1, q, f1, f2, f3
@@ -303,24 +302,27 @@ def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, n
     for g in range(ng):
         for k in range(ns):
             xt[g, k] = x[g, k] + hh * k2[g, k]
-        if sc[g, 10] >= 0.0:
-            sc[g, 7] = k2[g, xi_k] + sc[g, 10] * sc[g, 6]                   # N(a)
+        lam = D.exponential_rate(gp, g)
+        if lam >= 0.0:
+            sc[g, 7] = k2[g, xi_k] + lam * sc[g, 6]                         # N(a)
             xt[g, xi_k] = math.sqrt(sc[g, 0]) * x[g, xi_k] + sc[g, 1] * sc[g, 7]    # b
             sc[g, 8] = xt[g, xi_k]
     _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k3, iinj, v, nw, out)
     for g in range(ng):
         for k in range(ns):
             xt[g, k] = x[g, k] + h * k3[g, k]
-        if sc[g, 10] >= 0.0:
-            sc[g, 9] = k3[g, xi_k] + sc[g, 10] * sc[g, 8]                   # N(b)
+        lam = D.exponential_rate(gp, g)
+        if lam >= 0.0:
+            sc[g, 9] = k3[g, xi_k] + lam * sc[g, 8]                         # N(b)
             xt[g, xi_k] = math.sqrt(sc[g, 0]) * sc[g, 6] + sc[g, 1] * (2.0 * sc[g, 9] - sc[g, 5])   # c
     _evaluate(xt, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, k4, iinj, v, nw, out)
     h6 = h / 6.0
     for g in range(ng):
         xi_new = 0.0
-        exponential = sc[g, 10] >= 0.0
+        lam = D.exponential_rate(gp, g)
+        exponential = lam >= 0.0
         if exponential:
-            nc = k4[g, xi_k] + sc[g, 10] * xt[g, xi_k]                       # N(c)
+            nc = k4[g, xi_k] + lam * xt[g, xi_k]                             # N(c)
             xi_new = sc[g, 0] * x[g, xi_k] + h * (sc[g, 2] * sc[g, 5] + 2.0 * sc[g, 3] * (sc[g, 7] + sc[g, 9])
                                                    + sc[g, 4] * nc)
         for k in range(ns):

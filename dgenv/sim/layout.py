@@ -68,8 +68,9 @@ def __getattr__(name):
     if name in _SLOT_NAMES:
         globals().update(slot_layout())
         return globals()[name]
-    if name == "COLUMNS":
-        return {s.name: dict(s.columns) for s in REGISTRY.values() if s.columns}
+    if name == "COLUMNS":          # kept once computed: callers read it inside loops
+        globals()["COLUMNS"] = {s.name: dict(s.columns) for s in REGISTRY.values() if s.columns}
+        return globals()["COLUMNS"]
     if name == "FAMILY_OF":
         return {s.name: s.family for s in REGISTRY.values() if s.columns}
     prefix, _, model = name.partition("_")

@@ -71,6 +71,13 @@ def module(name: str):
     return _MODULES[name]
 
 
+def kernel_module(name: str):
+    """The module whose compiled functions model ``name`` runs on: its own, or the one it names
+    in ``KERNEL`` (GENCLS runs on GENROU's)."""
+    mod = _MODULES[name]
+    return getattr(mod, "KERNEL", mod)
+
+
 def spec(name: str):
     """The :class:`~dgenv.sim.models.base.ModelSpec` of model ``name``."""
     return REGISTRY[name]

@@ -94,8 +94,6 @@ def derivatives(x, dx, g, gp, omega, pe, online):
     dx[g, L.X_GOV + 0] = f
     dx[g, L.X_GOV + 1] = (x[g, L.X_GOV + 0] - x[g, L.X_GOV + 1]) / gp[g, C_T2]
     dx[g, L.X_GOV + 2] = (x[g, L.X_GOV + 1] - x[g, L.X_GOV + 2]) / gp[g, C_T3]
-    dx[g, L.X_GOV + 3] = 0.0
-    dx[g, L.X_GOV + 4] = 0.0
     return (x[g, L.X_GOV + 1] - gp[g, C_DT] * wd) * gp[g, L.G_KT]
 
 

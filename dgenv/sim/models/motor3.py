@@ -170,8 +170,6 @@ def derivatives(x, dx, g, mp, id_gen, iq_gen, te, pe, vt, online, vf, tm):
     dx[g, L.X_OMEGA] = (te - tm) / mp[g, L.M_M]
     dx[g, L.X_E1D] = wb * s * e1q - (e1d + dxx * iq) / t10
     dx[g, L.X_E1Q] = -wb * s * e1d - (e1q - dxx * id_) / t10
-    dx[g, L.X_E2D] = 0.0
-    dx[g, L.X_E2Q] = 0.0
 
 
 def active_states(row, mp, gon) -> dict:

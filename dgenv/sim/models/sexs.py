@@ -78,8 +78,6 @@ def derivatives(x, dx, g, ep, mp, vt, vs, id_):
             or (x[g, L.X_EXC + 1] <= ep[g, C_EMIN] and f < 0.0)):
         f = 0.0
     dx[g, L.X_EXC + 1] = f
-    dx[g, L.X_EXC + 2] = 0.0
-    dx[g, L.X_EXC + 3] = 0.0
     return x[g, L.X_EXC + 1]
 
 

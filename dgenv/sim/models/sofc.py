@@ -234,8 +234,6 @@ def derivatives(x, dx, g, mp, id_, iq, te, p, vt, online, vf, tm):
     dx[g, X_PH2] = ((q - 2.0 * kr * i) / mp[g, C_KH2] - x[g, X_PH2]) / mp[g, C_TH2]
     dx[g, X_PO2] = ((q / mp[g, C_RHO] - kr * i) / mp[g, C_KO2] - x[g, X_PO2]) / mp[g, C_TO2]
     dx[g, X_PH2O] = (2.0 * kr * i / mp[g, C_KH2O] - x[g, X_PH2O]) / mp[g, C_TH2O]
-    for k in range(X_PH2O + 1, L.NSTATE):
-        dx[g, k] = 0.0
 
 
 PHYSICAL_STATES = (X_I, X_QH2, X_PH2, X_PO2, X_PH2O)
