@@ -26,7 +26,7 @@ truncation error of the difference.
   (a limiter or anti-windup block exactly at its limit) and the central difference is the mean
   of two slopes: such entries are listed in ``SmallSignalResult.nonsmooth``.
 * All perturbed states of all scenarios are evaluated in one compiled call
-  (:func:`_derivatives_many`, serial: at ~1 us per evaluation a thread pool costs more than it
+  (``dgenv.sim.kernel.derivatives_many``, serial: at ~1 us per evaluation a thread pool costs more than it
   saves); for ``wscc9`` (30 states, 61 evaluations) the Jacobian takes about 0.5 ms and the
   whole :func:`linearise` of a prepared ``DynamicSystem`` about 2 ms after compilation.
 
@@ -74,9 +74,7 @@ import scipy.linalg
 
 from .atomic import write_text_atomic
 from .sim import layout as L
-from .sim.dispatch import OUT_COLUMNS
-from .sim.jit import jit
-from .sim.kernel import _evaluate, zip_scratch
+from .sim.kernels import for_system
 from .sim.models import (
     BLOCKS,
     REGISTRY,
@@ -103,7 +101,6 @@ ZERO_TOL = 1e-3          # |lambda| below this (1/s) is a zero mode
 NONSMOOTH_TOL = 1e-2     # |forward - backward| / row scale above this flags a kink
 FREQ_BAND = (0.1, 3.0)   # Hz, electromechanical band for the damping objective
 _MAX_ROWS = 40000        # perturbed states per compiled call
-_REC_COLS = OUT_COLUMNS  # columns of the kernel's per-machine buffer ``out``
 
 
 
@@ -113,27 +110,6 @@ class NotAtEquilibriumError(ValueError):
 
 # ----------------------------------------------------------------------------------------------
 # compiled batch evaluation
-
-
-@jit
-def _derivatives_many(xs, scen, cur, mp, ep, pp, gp, zpool, vcpool, gonpool, zspool, zsi, zsp, vmin, out):
-    """``out[r] = f(xs[r])`` with the parameters of scenario ``scen[r]`` and network ``cur[r]``.
-
-    ``xs``, ``out``: (R, ng, NSTATE); ``mp, ep, pp, gp``: (B, ng, .); pools as
-    ``Simulator._stack``. Serial on purpose (see the module docstring).
-    """
-    ng = xs.shape[1]
-    ninj = zpool.shape[1]
-    iinj, v, nw = zip_scratch(ng, ninj, zsi.shape[0])
-    rec = np.zeros((ng, _REC_COLS))
-    for r in range(xs.shape[0]):
-        b = scen[r]
-        c = cur[r]
-        for a in range(ninj + ng):
-            iinj[a] = 0.0
-        nw[2 * zsi.shape[0], 0] = 0.0     # every point from the same start, by Newton
-        _evaluate(xs[r], mp[b], ep[b], pp[b], gp[b], zpool[c], vcpool[c], gonpool[c], zsi, zsp, zspool[c], vmin,
-                  out[r], iinj, v, nw, rec)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -356,8 +332,8 @@ def _jacobians(pts: _Points, step: float, richardson: bool) -> list:
             layout.append((b, r, idx, h))
             r += blk
         f = np.zeros((rows, ng, ns))
-        _derivatives_many(xs.reshape(rows, ng, ns), scen, pts.cur[scen], pts.mp, pts.ep, pts.pp, pts.gp,
-                          zp, vcp, gonp, zsp, sys_.zip_si, sys_.zip_sp, sys_.zip_vmin, f)
+        for_system(sys_).derivatives_many(xs.reshape(rows, ng, ns), scen, pts.cur[scen], pts.mp, pts.ep, pts.pp, pts.gp,
+                                          zp, vcp, gonp, zsp, sys_.zip_si, sys_.zip_sp, sys_.zip_vmin, f)
         f = f.reshape(rows, ng * ns)
         for b, r, idx, h in layout:
             n = idx.size

@@ -4,9 +4,9 @@ A first run of a new version on a machine compiles the simulator's kernels and t
 bookkeeping (``dgenv bench --cold-start`` measures the wait). ``dgenv warmup`` pays that once, up
 front: two child processes compile at the same time, each by running the code that needs the
 kernels on small problems: one the path of a first environment step (system initialisation, the
-serial kernel, then the environments' bookkeeping, v0 and v1, parallel and vector views), the
-other the thread-pool kernel (``Simulator(parallel=True)``, the default outside the
-environments). Both write to the cache every later process reads
+serial kernel of every shipped case's model set, then the environments' bookkeeping, v0 and v1,
+parallel and vector views), the other the thread-pool kernel of each model set
+(``Simulator(parallel=True)``, the default outside the environments). Both write to the cache every later process reads
 (``dgenv.sim.jit``), so a run after it starts warm. ``scripts/setup.sh`` runs it after
 installing; with a warm cache it takes a few seconds.
 """
@@ -56,12 +56,22 @@ def compile_environments() -> None:
 
 
 def compile_thread_pool() -> None:
-    """The thread-pool kernel: two scenarios of a feeder case on numba's threads."""
-    from .cases import load_case
+    """The thread-pool kernel of every model set the shipped cases run on (``dgenv.sim.kernels``):
+    two scenarios of the first case of each set on numba's threads."""
+    from .cases import list_cases, load_case
     from .sim.engine import Simulator
+    from .sim.kernels import model_set
+    from .sim.system import DynamicSystem
 
-    sim = Simulator(load_case("ieee37_3mt"), batch=2, record="gens", parallel=True)
-    sim.advance(0.02)
+    done = set()
+    for name in list_cases():
+        system = DynamicSystem(load_case(name))
+        key = model_set(system)
+        if key in done:
+            continue
+        done.add(key)
+        sim = Simulator(system, batch=2, record="gens", parallel=True)
+        sim.advance(0.02)
 
 
 def run_part(part: str) -> None:

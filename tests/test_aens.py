@@ -49,9 +49,8 @@ def test_the_kept_zip_inverse_gives_the_fresh_newton_solution(cases):
     """Mid-transient (a fault at the motor bus just cleared), the chord iterations on the
     inverse Jacobian kept from earlier stages land on the network solution that Newton's method
     finds from zero load currents with a fresh Jacobian: same derivatives to 1e-9 (relative)."""
-    from dgenv.sim import kernel as K
-
     sim = Simulator(cases("aens"), record="gens", parallel=False)
+    K = sim._kernel
     sim.add_events(line_fault(sim.system.net, 3, 4, 0.1, 0.13, "keep"))
     for _ in range(8):
         sim.advance(0.02)                                             # to t = 0.16 s, 30 ms after clearing

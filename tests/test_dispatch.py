@@ -88,4 +88,4 @@ def test_unwritable_cache_directory_falls_back(tmp_path):
                               "HOME": str(tmp_path), "PYTHONPATH": str(ROOT)})
     assert out.returncode == 0, out.stderr[-2000:]
     path, status = out.stdout.split()[-2:]
-    assert "dgenv-dispatch-" in path and status == "0"
+    assert "dgenv-generated-" in path and status == "0"

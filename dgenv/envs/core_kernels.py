@@ -24,6 +24,8 @@ OBS_CLIP = 10.0      # observations are clipped to [-OBS_CLIP, OBS_CLIP]
 V_RUNNING, V_STABLE, V_LOS, V_COLLAPSE, V_DIVERGED, V_ALL_OFF, V_FREQ = 0, 1, 2, 3, 4, 5, 6
 
 _jit = nb.njit(cache=True, error_model="numpy")
+_jit_internal = nb.njit(cache=True, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)
+"""For a function called from compiled code only: no wrappers for Python and C callers (less to compile)."""
 
 
 class StepSettings(NamedTuple):
@@ -287,7 +289,7 @@ def post_step(idx, records, engine, episode, envelope, settings, out):
             verdict[b] = V_RUNNING
 
 
-@_jit
+@_jit_internal
 def _agent_obs(win, sn, connected, discrete, setting, params, sizes_p, b, a, since, out, k):
     """Write agent ``a``'s measured, connection, setting and time channels of slot ``b`` into
     ``out`` from position ``k``; returns the next position."""
@@ -316,7 +318,7 @@ def _agent_obs(win, sn, connected, discrete, setting, params, sizes_p, b, a, sin
     return k + 1
 
 
-@_jit
+@_jit_internal
 def _clip_row(out, k):
     """Clip ``out[:k]`` to ``[-OBS_CLIP, OBS_CLIP]`` (NaN -> 0) and zero the rest."""
     for j in range(out.shape[0]):
@@ -328,7 +330,7 @@ def _clip_row(out, k):
         out[j] = min(max(v, -OBS_CLIP), OBS_CLIP)
 
 
-@_jit
+@_jit_internal
 def _since(steps, t_dist, interval, horizon, b):
     t = steps[b] * interval
     return (t - t_dist[b]) / horizon if t >= t_dist[b] else 0.0

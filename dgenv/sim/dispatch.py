@@ -45,9 +45,17 @@ import tempfile
 import numba as nb
 
 from . import layout as L
-from .models import REGISTRY, by_family, controlled_machines, kernel_module, slot_layout, state_count
+from .models import (
+    BLOCKS,
+    REGISTRY,
+    by_family,
+    controlled_machines,
+    kernel_module,
+    of_code,
+    slot_layout,
+    state_count,
+)
 
-_MODULE = "dgenv.sim._device_dispatch"
 OUT_COLUMNS = 7
 """Columns of the per-slot network solution ``out`` the kernel fills and the device equations
 read: terminal voltage, electrical power, speed, reactive power, d- and q-axis current and
@@ -59,13 +67,13 @@ def _alias(mod) -> str:
     return "_" + mod.__name__.rsplit(".", 1)[-1]
 
 
-def _codes_by_kernel(family: str) -> list:
-    """``[(kernel module, [model names]), ...]`` of the typed models of ``family``, in
-    registration order of the first model of each kernel."""
+def _codes_by_kernel(family: str, models) -> list:
+    """``[(kernel module, [model names]), ...]`` of the typed models of ``family`` among
+    ``models``, in registration order of the first model of each kernel."""
     out = []
     for name in by_family(family):
         s = REGISTRY[name]
-        if not (s.typed and name in _dynamic(family)):
+        if not (s.typed and name in _dynamic(family, models)):
             continue
         mod = kernel_module(name)
         for entry in out:
@@ -77,9 +85,10 @@ def _codes_by_kernel(family: str) -> list:
     return out
 
 
-def _dynamic(family: str) -> tuple:
-    """The models of ``family`` with compiled equations (a row builder's ``derivatives``)."""
-    return tuple(n for n in by_family(family) if hasattr(kernel_module(n), "derivatives"))
+def _dynamic(family: str, models) -> tuple:
+    """The models of ``family`` among ``models`` with compiled equations (a row builder's
+    ``derivatives``)."""
+    return tuple(n for n in by_family(family) if n in models and hasattr(kernel_module(n), "derivatives"))
 
 
 def _test(var: str, names) -> str:
@@ -92,12 +101,12 @@ def _zero_tail(indent: str, start: str, used: int, length: int) -> list:
     return [f"{indent}for k in range({used}, {length}):", f"{indent}    dx[g, {start} + k] = 0.0"]
 
 
-def _machines(lay) -> list:
+def _machines(lay, models) -> list:
     ctrl = set(controlled_machines())
     lines = ["@jit(inline='always')", "def machine_emf(x, g, mp):",
              '    """The EMF and frame rotation of the machine in slot ``g``."""',
              f"    kind = mp[g, {L.M_KIND}]"]
-    groups = _codes_by_kernel("mach")
+    groups = _codes_by_kernel("mach", models)
     for i, (mod, names) in enumerate(groups[:-1]):
         lines += [f"    {'if' if i == 0 else 'elif'} {_test('kind', names)}:",
                   f"        e, rot = {_alias(mod)}.internal_emf(x, g, mp)"]
@@ -116,9 +125,10 @@ def _machines(lay) -> list:
         ind = "            "
         lines.append("        else:" if last and i else f"        {'if' if i == 0 else 'elif'} {_test('kind', names)}:")
         if all(n in ctrl for n in names):
-            lines += _controller("pss", "vs", "x, dx, g, pp, omega, vt", "0.0", lay, ind)
-            lines += _controller("exc", "vf", "x, dx, g, ep, mp, vt, vs, id_", f"ep[g, {L.E_VF0}]", lay, ind)
-            lines += _controller("gov", "tm", "x, dx, g, gp, omega, pe, online", f"gp[g, {L.G_TM0}]", lay, ind)
+            where = (lay, models)
+            lines += _controller("pss", "vs", "x, dx, g, pp, omega, vt", "0.0", where, ind)
+            lines += _controller("exc", "vf", "x, dx, g, ep, mp, vt, vs, id_", f"ep[g, {L.E_VF0}]", where, ind)
+            lines += _controller("gov", "tm", "x, dx, g, gp, omega, pe, online", f"gp[g, {L.G_TM0}]", where, ind)
             lines.append(f"{ind}{_alias(mod)}.derivatives({_MACHINE_ARGS})")
             lines += _zero_tail(ind, "0", max(state_count(n) for n in names), lay["BLOCK_LENGTH"]["mach"])
         elif not any(n in ctrl for n in names):
@@ -127,30 +137,36 @@ def _machines(lay) -> list:
         else:
             raise ValueError(f"models {names} share compiled functions but not their controllers")
     lines += ["", ""]
+    guarded = [n for n in by_family("mach") if n in models and REGISTRY[n].group == "synchronous"]
     lines += ["@jit(inline='always')", "def speed_guarded(mp, g):",
               '    """Whether the machine in slot ``g`` is synchronous (its speed is guarded)."""',
               f"    kind = mp[g, {L.M_KIND}]",
-              f"    return {_test('kind', [n for n in by_family('mach') if REGISTRY[n].group == 'synchronous'])}",
+              f"    return {_test('kind', guarded) if guarded else 'False'}",
               "", ""]
     return lines
 
 
-def _controller(family: str, target: str, args: str, none: str, lay, ind: str) -> list:
+def _controller(family: str, target: str, args: str, none: str, layout_and_models, ind: str) -> list:
     """The lines, at indent ``ind``, that compute ``target`` (the family's output) and write its
-    state derivatives for slot ``g``: an ``if``/``elif`` chain over the family's type codes
-    (written out, not a function call: a chain in place compiles to faster code than a call to an
-    inlined function with several returns), ``none`` where the row has no model."""
+    state derivatives for slot ``g``: an ``if``/``elif`` chain over the type codes of the
+    family's models in the set (written out, not a function call: a chain in place compiles to
+    faster code than a call to an inlined function with several returns), ``none`` where the
+    row has no model."""
+    lay, models = layout_and_models
     start = {"exc": "L.X_EXC", "pss": "L.X_PSS", "gov": "L.X_GOV"}[family]
     length = lay["BLOCK_LENGTH"][family]
-    names = _dynamic(family)
+    names = _dynamic(family, models)
     if names and not any(REGISTRY[n].typed for n in names):
         if len(names) > 1:
             raise ValueError(f"{family} models {names} need type codes (typed=True) to be told apart")
         lines = [f"{ind}{target} = {_alias(kernel_module(names[0]))}.derivatives({args})"]
         return lines + _zero_tail(ind, start, state_count(names[0]), length)
+    groups = _codes_by_kernel(family, models)
+    if not groups:
+        return [f"{ind}{target} = {none}"] + _zero_tail(ind, start, 0, length)
     row = args.split(", ")[3]
     lines = [f"{ind}code = {row}[g, {L.TYPE_COLUMN[family]}]"]
-    for i, (mod, group) in enumerate(_codes_by_kernel(family)):
+    for i, (mod, group) in enumerate(groups):
         lines += [f"{ind}{'if' if i == 0 else 'elif'} {_test('code', group)}:",
                   f"{ind}    {target} = {_alias(mod)}.derivatives({args})"]
         lines += _zero_tail(ind + "    ", start, max(state_count(n) for n in group), length)
@@ -158,19 +174,19 @@ def _controller(family: str, target: str, args: str, none: str, lay, ind: str) -
     return lines + _zero_tail(ind + "    ", start, 0, length)
 
 
-def _clamp_and_rates() -> list:
+def _clamp_and_rates(models) -> list:
     lines = ["@jit(inline='always')", "def clamp(x, g, ep, gp):",
              '    """Hold the anti-windup states of slot ``g`` inside their limits (after a step)."""']
     body = []
     for family, row in (("exc", "ep"), ("gov", "gp")):
-        clamped = [(mod, names) for mod, names in _codes_by_kernel(family) if hasattr(mod, "clamp")]
+        clamped = [(mod, names) for mod, names in _codes_by_kernel(family, models) if hasattr(mod, "clamp")]
         if clamped:
             body.append(f"    code = {row}[g, {L.TYPE_COLUMN[family]}]")
         for mod, names in clamped:
             body += [f"    if {_test('code', names)}:", f"        {_alias(mod)}.clamp(x, g, {row})"]
     lines += body or ["    return"]
     lines += ["", ""]
-    rated = [(mod, names) for mod, names in _codes_by_kernel("gov") if hasattr(mod, "exponential_rate")]
+    rated = [(mod, names) for mod, names in _codes_by_kernel("gov", models) if hasattr(mod, "exponential_rate")]
     index = {mod.EXPONENTIAL_STATE for mod, _ in rated}
     if len(index) > 1:
         raise ValueError(f"governor models declare different exponential states: {sorted(index)}")
@@ -185,23 +201,43 @@ def _clamp_and_rates() -> list:
     return lines + ["    return -1.0", ""]
 
 
-def source() -> str:
-    """The text of the generated dispatch module for the registered models."""
+def source(models=None) -> str:
+    """The text of the generated dispatch module for ``models`` (model names; None: every
+    registered model). A row whose type code belongs to a model outside ``models`` would be read
+    as "no model": :func:`models_of` gives the set a system needs."""
+    models = frozenset(REGISTRY if models is None else models)
+    unknown = sorted(models - set(REGISTRY))
+    if unknown:
+        raise ValueError(f"models: {unknown} are not registered models (known: {sorted(REGISTRY)})")
     lay = slot_layout()
     mods = []
     for family in ("mach", "exc", "pss", "gov"):
-        for name in _dynamic(family):
+        for name in _dynamic(family, models):
             mod = kernel_module(name)
             if mod not in mods:
                 mods.append(mod)
     head = ['"""Device dispatch of the simulator\'s kernel, generated by ``dgenv.sim.dispatch`` from the',
-            'model registry; it is rewritten from the declarations, not edited."""', "",
+            'model registry; it is rewritten from the declarations, not edited.', "",
+            f"Models: {', '.join(sorted(n for n in models if REGISTRY[n].family in BLOCKS))}.", '"""', "",
             "from dgenv.sim import layout as L",
             "from dgenv.sim.jit import jit"]
     head += [f"from {m.__package__} import {m.__name__.rsplit('.', 1)[-1]} as {_alias(m)}" for m in mods]
-    body = _machines(lay)
-    body += _clamp_and_rates()
+    body = _machines(lay, models)
+    body += _clamp_and_rates(models)
     return "\n".join(head + ["", ""] + body)
+
+
+def models_of(rows: dict) -> frozenset:
+    """The model set a system with these parameter rows needs: the typed models whose type code
+    appears in its rows (``rows[family]``: an array whose last axis is the family's row, e.g.
+    ``{"mach": system.mach, "exc": ..., "gov": ...}``) and every model that carries no type
+    code (it cannot be told from its rows)."""
+    names = {n for n, s in REGISTRY.items() if not s.typed}
+    for family, col in L.TYPE_COLUMN.items():
+        for code in {int(c) for c in rows[family][..., col].ravel()}:
+            if code:
+                names.add(of_code(family, code))
+    return frozenset(names)
 
 
 def _write(folder: str, path: str, text: str) -> None:
@@ -213,26 +249,44 @@ def _write(folder: str, path: str, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _load():
-    text = source()
-    name = f"device_dispatch_{hashlib.sha256(text.encode()).hexdigest()[:16]}.py"
-    path = os.path.join(nb.config.CACHE_DIR, name)
+def load_generated(stem: str, text: str, setup=None):
+    """Import ``text`` as module ``dgenv.sim._<stem>_<hash of text>`` from a file of that name
+    in numba's cache directory (written once per content; numba caches what it compiles from a
+    module by its file). ``setup(module)``, if given, runs before the module's code. A loaded
+    module is reused. When the cache directory cannot be written (numba cannot cache there
+    either), the file goes to a private temporary directory and is compiled afresh by each
+    process."""
+    key = f"{stem}_{hashlib.sha256(text.encode()).hexdigest()[:16]}"
+    modname = f"dgenv.sim._{key}"
+    if modname in sys.modules:
+        return sys.modules[modname]
+    path = os.path.join(nb.config.CACHE_DIR, key + ".py")
     if not os.path.isfile(path):
         try:
             _write(nb.config.CACHE_DIR, path, text)
         except OSError:
-            # a cache directory that cannot be written: numba cannot cache there either; the
-            # dispatch goes to a private temporary directory, compiled afresh by each process
-            path = os.path.join(tempfile.mkdtemp(prefix="dgenv-dispatch-"), name)
+            path = os.path.join(tempfile.mkdtemp(prefix="dgenv-generated-"), key + ".py")
             _write(os.path.dirname(path), path, text)
-    spec = importlib.util.spec_from_file_location(_MODULE, path)
+    spec = importlib.util.spec_from_file_location(modname, path)
     mod = importlib.util.module_from_spec(spec)
-    sys.modules[_MODULE] = mod
-    spec.loader.exec_module(mod)
+    if setup is not None:
+        setup(mod)
+    sys.modules[modname] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        del sys.modules[modname]
+        raise
     return mod
 
 
-compiled = sys.modules.get(_MODULE) or _load()
-"""The generated module: ``machine_emf``, ``derivatives`` (every slot's machine and controllers,
-the family chains written out in one loop), ``speed_guarded``, ``clamp``, ``exponential_rate``
-and ``EXPONENTIAL_STATE``."""
+def for_models(models=None):
+    """The generated dispatch module for ``models`` (None: every registered model):
+    ``machine_emf``, ``derivatives`` (every slot's machine and controllers, the family chains
+    written out in one loop), ``speed_guarded``, ``clamp``, ``exponential_rate`` and
+    ``EXPONENTIAL_STATE``."""
+    return load_generated("device_dispatch", source(models))
+
+
+compiled = for_models()
+"""The dispatch for every registered model (:func:`for_models`)."""

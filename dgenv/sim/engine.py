@@ -39,17 +39,8 @@ import numpy as np
 
 from . import layout as L
 from .jit import jit
-from .kernel import (
-    ST_GUIDED,
-    ST_NONFINITE,
-    ST_OK,
-    ST_OVERSPEED,
-    derivatives_at,
-    record_point,
-    run_batch,
-    run_serial,
-    work_arrays,
-)
+from .kernel import ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, work_arrays
+from .kernels import for_system
 from .models import REGISTRY
 from .system import DynamicSystem
 from .trajectory import Trajectory
@@ -139,12 +130,13 @@ def _linear_modes(system):
     x0 = system.x0.copy()
     n = x0.size
     jac = np.zeros((n, n))
+    kern = for_system(system)
     for k in range(n):
         h = 1e-6 * max(1.0, abs(x0.flat[k]))
         xp, xm = x0.copy(), x0.copy()
         xp.flat[k] += h
         xm.flat[k] -= h
-        jac[:, k] = (derivatives_at(xp, *args) - derivatives_at(xm, *args)).ravel() / (2 * h)
+        jac[:, k] = (kern.derivatives_at(xp, *args) - kern.derivatives_at(xm, *args)).ravel() / (2 * h)
     return np.linalg.eig(jac)
 
 
@@ -234,8 +226,9 @@ def initial_outputs(system: DynamicSystem) -> tuple:
     ``(ng,)`` each: what a :class:`Simulator` of ``system`` records at t = 0."""
     z, vc, zo, vco, gon, zscale = system.reduce(system.initial_condition())
     rec = [np.zeros((1, system.ng)) for _ in range(5)]
-    record_point(system.x0, system.mach, system.exc, system.pss, system.gov, z, vc, gon, system.zip_si,
-                 system.zip_sp, zscale, system.zip_vmin, zo, vco, *rec, np.zeros((1, 0), dtype=np.complex128))
+    for_system(system).record_point(system.x0, system.mach, system.exc, system.pss, system.gov, z, vc, gon,
+                                    system.zip_si, system.zip_sp, zscale, system.zip_vmin, zo, vco, *rec,
+                                    np.zeros((1, 0), dtype=np.complex128))
     _, omega, vt, pe, qe = (r[0] for r in rec)
     return vt, omega, pe, qe
 
@@ -302,7 +295,8 @@ class Simulator:
             raise ValueError(f"record_every: must be a positive integer, got {record_every!r}")
         self.batch, self.dt, self.record, self.record_every = batch, float(dt), record, record_every
         self.omega_limit = float(omega_limit)
-        self._run = run_batch if parallel else run_serial
+        self._kernel = for_system(sys_)      # compiled for the models of this case (dgenv.sim.kernels)
+        self._run = self._kernel.run_batch if parallel else self._kernel.run_serial
         rep = lambda a: np.repeat(a[None], batch, axis=0).copy()  # noqa: E731
         self.mach, self.exc, self.pss, self.gov = rep(sys_.mach), rep(sys_.exc), rep(sys_.pss), rep(sys_.gov)
         self.x = rep(sys_.x0)
@@ -768,9 +762,9 @@ class Simulator:
         rb = np.zeros((self.batch, 1, sys_.net.nb if self.record == "all" else 0), dtype=np.complex128)
         for b in range(self.batch):
             c = self._cur[b]
-            record_point(self.x[b], self.mach[b], self.exc[b], self.pss[b], self.gov[b], zp[c], vcp[c], gonp[c],
-                         zsip[c], zspp[c], zsp[c], sys_.zip_vmin, zop[c], vcop[c],
-                         rd[b], ro[b], rv[b], rp[b], rq[b], rb[b])
+            self._kernel.record_point(self.x[b], self.mach[b], self.exc[b], self.pss[b], self.gov[b], zp[c], vcp[c],
+                                      gonp[c], zsip[c], zspp[c], zsp[c], sys_.zip_vmin, zop[c], vcop[c],
+                                      rd[b], ro[b], rv[b], rp[b], rq[b], rb[b])
         self._last = Trajectory(sys_, np.array([self.t]), rd, ro, rv, rp, rq, rb if self.record == "all" else None)
         self._chunks.append(self._last)
 
@@ -779,9 +773,9 @@ class Simulator:
         """State derivatives ``dx/dt`` of one scenario now, shape (ng, NSTATE)."""
         zp, vcp, zop, vcop, gonp, zsp, zsip, zspp = self._stack()
         c = self._cur[scenario]
-        return derivatives_at(self.x[scenario], self.mach[scenario], self.exc[scenario], self.pss[scenario],
-                              self.gov[scenario], zp[c], vcp[c], gonp[c], zsip[c], zspp[c], zsp[c],
-                              self.system.zip_vmin)
+        return self._kernel.derivatives_at(self.x[scenario], self.mach[scenario], self.exc[scenario],
+                                           self.pss[scenario], self.gov[scenario], zp[c], vcp[c], gonp[c], zsip[c],
+                                           zspp[c], zsp[c], self.system.zip_vmin)
 
     def status_text(self, scenario: int) -> str:
         s = int(self.status[scenario])

@@ -60,8 +60,10 @@ if not os.path.isdir(nb.config.CACHE_DIR):
           f"{nb.config.CACHE_DIR} (about half a minute, once)", file=sys.stderr)
 
 
-def jit(fn=None, *, inline: str = "never", parallel: bool = False):
-    """``numba.njit`` with the project's settings."""
+def jit(fn=None, *, inline: str = "never", parallel: bool = False, internal: bool = False):
+    """``numba.njit`` with the project's settings. ``internal=True``: a function called from
+    compiled code only, compiled without the wrappers that let Python (and C) call it."""
     def wrap(f):
-        return nb.njit(cache=True, error_model="numpy", inline=inline, parallel=parallel)(f)
+        extra = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True} if internal else {}
+        return nb.njit(cache=True, error_model="numpy", inline=inline, parallel=parallel, **extra)(f)
     return wrap(fn) if fn is not None else wrap

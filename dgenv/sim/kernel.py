@@ -16,6 +16,11 @@ the phasor models' validity), 3 stopped from outside (a GPSO guided-constraint v
 ``dgenv.baselines.gpso``). A disconnected machine feeds nothing into the network, so its
 speed (a unit running up on its governor after a breaker opening) does not stop the scenario.
 A stopped scenario is not integrated further; its later records are NaN.
+
+A system runs on a copy of this module made for its model set (:mod:`dgenv.sim.kernels`: the
+lines ``MODELS`` and ``ZIP_LOADS`` below are set in the copy); this module itself is the kernel of
+every registered model. Functions called from compiled code only are compiled ``internal``
+(without the wrappers for Python callers: less to compile).
 """
 
 import math
@@ -23,8 +28,8 @@ import math
 import numba as nb
 import numpy as np
 
-from . import layout as L
-from .dispatch import OUT_COLUMNS, compiled as D
+from . import dispatch, layout as L
+from .dispatch import OUT_COLUMNS
 from .etd import etd_coefficients
 from .jit import jit
 from .models.loads import zip_injection, zip_injection_jacobian
@@ -35,6 +40,10 @@ _NEWTON_STEP_TOL = 1e-5    # pu: a Newton update this small leaves an error ~ it
 _SOLVE_TOL = 1e-10         # pu: accepted error of a chord solution (estimated from the contraction)
 _CHORD_MAX = 4             # chord updates tried before a fresh Jacobian
 _CHORD_RHO = 0.25          # a contraction of successive chord updates worse than this: fresh Jacobian
+
+MODELS = None  # model set of this kernel: None, every registered model; a tuple in a per-set copy
+ZIP_LOADS = True  # whether this kernel solves ZIP loads (False in a per-set copy for a case without)
+D = dispatch.for_models(MODELS)
 
 
 @jit(inline="always")
@@ -217,7 +226,17 @@ def _outputs(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, iinj, v, nw,
     _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, x[:0], iinj, v, nw, out)
 
 
-@jit
+@jit(inline="always")
+def _solve_linear(z, vc, iinj, v, ng):
+    """Machine-bus voltages ``v[:ng] = vc + z @ iinj[:ng]`` of a network without ZIP loads."""
+    for a in range(ng):
+        acc = vc[a]
+        for b in range(ng):
+            acc += z[a, b] * iinj[b]
+        v[a] = acc
+
+
+@jit(internal=True)
 def _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out):
     """:func:`_evaluate`; given a ``dx`` without rows (:func:`_outputs`), only the network
     solution and ``out``. Compiled once for both callers, with one signature (inlined into
@@ -232,14 +251,13 @@ def _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vm
         v[e0 + g] = e
         iinj[e0 + g] = rot
         iinj[g] = e * complex(mp[g, L.M_YNR], mp[g, L.M_YNI]) if gon[g] > 0.0 else 0.0
-    if nz > 0:
-        _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin, nw)
+    if ZIP_LOADS:                       # a compile-time constant: the solver's code is left out without
+        if nz > 0:
+            _solve_zip(z, vc, iinj, v, ng, nz, zsi, zsp, zscale, vmin, nw)
+        else:
+            _solve_linear(z, vc, iinj, v, ng)
     else:
-        for a in range(ng):
-            acc = vc[a]
-            for b in range(ng):
-                acc += z[a, b] * iinj[b]
-            v[a] = acc
+        _solve_linear(z, vc, iinj, v, ng)
     for g in range(ng):
         ra = mp[g, L.M_RA]
         if gon[g] > 0.0:
@@ -268,13 +286,13 @@ def _network_and_derivatives(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vm
         D.derivatives(x, dx, mp, ep, pp, gp, gon, out)
 
 
-@jit
+@jit(internal=True)
 def _clamp(x, ep, gp):
     for g in range(x.shape[0]):
         D.clamp(x, g, ep, gp)
 
 
-@jit
+@jit(internal=True)
 def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, nw, out):
     """One RK4 step of length ``h`` in place, ``w[0]`` already holding ``f(x)``.
 
@@ -332,7 +350,7 @@ def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, n
     _clamp(x, ep, gp)
 
 
-@jit
+@jit(internal=True)
 def _status(x, mp, gon, omega_limit):
     for g in range(x.shape[0]):
         for k in range(x.shape[1]):
@@ -343,7 +361,7 @@ def _status(x, mp, gon, omega_limit):
     return ST_OK
 
 
-@jit
+@jit(internal=True)
 def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
     """Record row ``r`` from an evaluation at ``x`` (its ``iinj`` and ``out``)."""
     for g in range(x.shape[0]):
@@ -361,7 +379,22 @@ def _record(r, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_
         rec_vbus[r, i] = acc
 
 
-@jit
+@jit(internal=True)
+def _nan_rows(r0, r1, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
+    """Rows ``r0 .. r1 - 1`` of a scenario's records set to NaN (plain loops: a broadcasting
+    assignment compiles numba's shape checks at every use)."""
+    for r in range(r0, r1):
+        for g in range(rec_delta.shape[1]):
+            rec_delta[r, g] = np.nan
+            rec_omega[r, g] = np.nan
+            rec_vt[r, g] = np.nan
+            rec_pe[r, g] = np.nan
+            rec_qe[r, g] = np.nan
+        for i in range(rec_vbus.shape[1]):
+            rec_vbus[r, i] = complex(np.nan, np.nan)
+
+
+@jit(internal=True)
 def _run_one(b, clock, state, sched, net, rec, jacc, work):
     """Integrate scenario ``b`` of the batch (the grouped arrays of :func:`run_batch`) over
     ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
@@ -405,12 +438,7 @@ def _run_one(b, clock, state, sched, net, rec, jacc, work):
         due = k > 0 and k % rec_every == 0 and r < nrec
         if st != ST_OK:
             if due:
-                rec_delta[r, :] = np.nan
-                rec_omega[r, :] = np.nan
-                rec_vt[r, :] = np.nan
-                rec_pe[r, :] = np.nan
-                rec_qe[r, :] = np.nan
-                rec_vbus[r, :] = np.nan
+                _nan_rows(r, r + 1, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)
                 r += 1
             continue
         if k == nsteps:                  # the last record: outputs only, no derivatives
@@ -426,16 +454,19 @@ def _run_one(b, clock, state, sched, net, rec, jacc, work):
         ta = t
         for g in range(ng):
             om0[g] = x[g, L.X_OMEGA]
-        while p < nsw and sw_t[p] < t_end - _EPS_T:
-            _rk4(x, sw_t[p] - ta, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, w, iinj, v, nw, out)
-            ta = sw_t[p]
+        while True:                      # sub-steps to each switching inside the step, then to its end
+            switching = p < nsw and sw_t[p] < t_end - _EPS_T
+            tb = sw_t[p] if switching else t_end
+            _rk4(x, tb - ta, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, w, iinj, v, nw, out)
+            if not switching:
+                break
+            ta = tb
             cur = sw_s[p]
             p += 1
             nw[2 * nz, 0] = 0.0
             z, vc, gon, zs, zo, vco = zpool[cur], vcpool[cur], gonpool[cur], zspool[cur], zopool[cur], vcopool[cur]
             zsi, zsp = zsipool[cur], zsppool[cur]
             _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, dx0, iinj, v, nw, out)
-        _rk4(x, t_end - ta, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zs, vmin, w, iinj, v, nw, out)
         for g in range(ng):
             d0 = om0[g] - 1.0
             d1 = x[g, L.X_OMEGA] - 1.0
@@ -446,7 +477,7 @@ def _run_one(b, clock, state, sched, net, rec, jacc, work):
     return cur, st, t_stop
 
 
-@jit
+@jit(internal=True)
 def _advance_scenario(b, clock, state, sched, net, rec, result, work):
     """The body shared by :func:`run_batch` and :func:`run_serial`: scenario ``b`` advanced, or,
     when it is not running, given its last switching state and NaN records without a call of
@@ -456,12 +487,7 @@ def _advance_scenario(b, clock, state, sched, net, rec, result, work):
     if status[b] != ST_OK:
         if nsw[b] > 0:
             cur[b] = sw_s[b, nsw[b] - 1]
-        rec[0][b] = np.nan
-        rec[1][b] = np.nan
-        rec[2][b] = np.nan
-        rec[3][b] = np.nan
-        rec[4][b] = np.nan
-        rec[5][b] = np.nan
+        _nan_rows(0, rec[0].shape[1], rec[0][b], rec[1][b], rec[2][b], rec[3][b], rec[4][b], rec[5][b])
         return
     c, s, ts = _run_one(b, clock, state, sched, net, rec, jacc, work)
     cur[b] = c
@@ -530,3 +556,25 @@ def record_point(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, zo, vco,
     out = np.zeros((ng, OUT_COLUMNS))
     _evaluate(x, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, dx, iinj, v, nw, out)
     _record(0, x, zo, vco, iinj, out, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus)
+
+
+@jit
+def derivatives_many(xs, scen, cur, mp, ep, pp, gp, zpool, vcpool, gonpool, zspool, zsi, zsp, vmin, out):
+    """``out[r] = f(xs[r])`` with the parameters of scenario ``scen[r]`` and network ``cur[r]``.
+
+    ``xs``, ``out``: (R, ng, NSTATE); ``mp, ep, pp, gp``: (B, ng, .); pools as
+    ``Simulator._stack``. Serial on purpose: at ~1 us per evaluation a thread pool costs more than it saves
+    (the linearisation, ``dgenv.smallsignal``).
+    """
+    ng = xs.shape[1]
+    ninj = zpool.shape[1]
+    iinj, v, nw = zip_scratch(ng, ninj, zsi.shape[0])
+    rec = np.zeros((ng, OUT_COLUMNS))
+    for r in range(xs.shape[0]):
+        b = scen[r]
+        c = cur[r]
+        for a in range(ninj + ng):
+            iinj[a] = 0.0
+        nw[2 * zsi.shape[0], 0] = 0.0     # every point from the same start, by Newton
+        _evaluate(xs[r], mp[b], ep[b], pp[b], gp[b], zpool[c], vcpool[c], gonpool[c], zsi, zsp, zspool[c], vmin,
+                  out[r], iinj, v, nw, rec)

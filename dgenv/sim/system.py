@@ -187,13 +187,13 @@ class DynamicSystem:
         initial states and moving the references by that residual makes dx/dt = 0 to
         round-off instead.
         """
-        from .kernel import record_point
+        from .kernels import for_system
 
         z, vc, zo, vco, gon, zscale = self.reduce(self.initial_condition())
         rec = [np.zeros((1, self.ng)) for _ in range(5)]
-        record_point(self.x0, self.mach, self.exc, self.pss, self.gov, z, vc, gon,
-                     self.zip_si, self.zip_sp, zscale,
-                     self.zip_vmin, zo, vco, *rec, np.zeros((1, 0), dtype=np.complex128))
+        for_system(self).record_point(self.x0, self.mach, self.exc, self.pss, self.gov, z, vc, gon,
+                                      self.zip_si, self.zip_sp, zscale, self.zip_vmin, zo, vco, *rec,
+                                      np.zeros((1, 0), dtype=np.complex128))
         vt, pe = rec[2][0], rec[3][0]
         has_exc = self.exc[:, L.E_TYPE] != L.EXC_NONE
         self.exc[has_exc, L.E_VREF] += vt[has_exc] - self.vt0[has_exc]
