@@ -3,10 +3,10 @@
 A first run of a new version on a machine compiles the simulator's kernels and the environments'
 bookkeeping (``dgenv bench --cold-start`` measures the wait). ``dgenv warmup`` pays that once, up
 front: two child processes compile at the same time, each by running the code that needs the
-kernels on small problems: one the path of a first environment step (system initialisation, the
-serial kernel of every shipped case's model set, then the environments' bookkeeping, v0 and v1,
-parallel and vector views), the other the thread-pool kernel of each model set
-(``Simulator(parallel=True)``, the default outside the environments). Both write to the cache every later process reads
+kernels on small problems (:data:`PARTS`): for each model set of the shipped cases, the system's
+initialisation, the serial kernel and the thread-pool kernel (``Simulator(parallel=True)``, the
+default outside the environments); in the first process also the environments' bookkeeping (v0
+and v1, parallel and vector views). Both write to the cache every later process reads
 (``dgenv.sim.jit``), so a run after it starts warm. ``scripts/setup.sh`` runs it after
 installing; with a warm cache it takes a few seconds.
 """
@@ -17,23 +17,33 @@ import subprocess
 import sys
 import time
 
-PARTS = ("serial", "thread-pool")
+PARTS = {
+    "environments": ("ieee37_3mt",),
+    "ship and fuel cell": ("aens", "ieee37_mt_sofc"),
+}
+"""The two processes' cases: every model set of the cases with environments once
+(``dgenv.sim.kernels``; the other feeders share ``ieee37_3mt``'s), split so that both take about as
+long; the first also compiles the environments' bookkeeping. The validation cases (``wscc9``,
+``wscc9_gencls``) compile their kernels on first use, about 10 s each: two more sets would add a
+third to the warmup."""
 
 
-def compile_simulator() -> None:
-    """The simulator's kernels: a system of every shipped case initialised, a few steps of the
-    serial kernel with a fault and a trip, the derivatives at the initial point."""
-    from .cases import list_cases, load_case
+def compile_cases(names) -> None:
+    """The kernels of each case's model set: the system initialised, a few steps of the serial
+    kernel with a fault and a trip, the derivatives at the initial point, then two scenarios on
+    numba's threads (the same compiled scenario body)."""
+    from .cases import load_case
     from .sim.engine import Simulator
     from .sim.events import Fault, GenSwitch
 
-    for name in list_cases():
+    for name in names:
         sim = Simulator(load_case(name), batch=2, record="all", parallel=False)
         net = sim.system.net
         sim.add_events([Fault(net.bus_ids[1], 0.01, 0.03)], scenarios=[0])
         sim.add_events([GenSwitch(sim.system.gen_ids[-1], 0.02)], scenarios=[1])
         sim.advance(0.04)
         sim.derivatives(0)
+        Simulator(sim.system, batch=2, record="gens", parallel=True).advance(0.02)
 
 
 def compile_environments() -> None:
@@ -49,38 +59,17 @@ def compile_environments() -> None:
         for _ in range(3):
             env.step({a: env.action_space(a).sample() for a in env.agents})
     for cls in (DGVectorEnv, DGVectorEnvV1):
-        vec = cls("ieee37_3mt", num_envs=2, num_threads=1)      # the thread pool is the other part's
+        vec = cls("ieee37_3mt", num_envs=2, num_threads=1)
         vec.reset(seed=0)
         for _ in range(3):
             vec.step(vec.action_space.sample())
 
 
-def compile_thread_pool() -> None:
-    """The thread-pool kernel of every model set the shipped cases run on (``dgenv.sim.kernels``):
-    two scenarios of the first case of each set on numba's threads."""
-    from .cases import list_cases, load_case
-    from .sim.engine import Simulator
-    from .sim.kernels import model_set
-    from .sim.system import DynamicSystem
-
-    done = set()
-    for name in list_cases():
-        system = DynamicSystem(load_case(name))
-        key = model_set(system)
-        if key in done:
-            continue
-        done.add(key)
-        sim = Simulator(system, batch=2, record="gens", parallel=True)
-        sim.advance(0.02)
-
-
 def run_part(part: str) -> None:
     """Compile one part (:data:`PARTS`) in this process."""
-    if part == "serial":
-        compile_simulator()
+    compile_cases(PARTS[part])
+    if part == "environments":
         compile_environments()
-    else:
-        compile_thread_pool()
 
 
 def warmup(progress: bool = True) -> dict:

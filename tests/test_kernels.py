@@ -2,6 +2,10 @@
 generated dispatch and kernel texts, module reuse, and that a case's results do not depend on
 the set its kernel was compiled for."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -80,3 +84,27 @@ def test_a_case_gives_the_same_bits_on_the_kernel_of_every_model():
     own, every = run(None), run(kernel)
     for name in ("delta", "omega", "vt", "pe"):
         np.testing.assert_array_equal(getattr(own, name), getattr(every, name))
+
+
+def test_warmup_covers_the_model_set_of_every_case_with_environments():
+    from dgenv.cases.profiles import PROFILES
+    from dgenv.warmup import PARTS
+
+    warmed = {kernels.model_set(DynamicSystem(load_case(n))) for part in PARTS.values() for n in part}
+    for name in PROFILES:
+        assert kernels.model_set(DynamicSystem(load_case(name))) in warmed, name
+
+
+@pytest.mark.slow
+def test_thread_pool_and_serial_kernels_share_the_scenario_body(tmp_path):
+    """From an empty cache, the serial and the thread-pool kernel compile one scenario body
+    (the parallel loop passes the serial loop's int64 index; prange's uint64 would compile the
+    scenario body and everything below it a second time)."""
+    code = ("from dgenv.cases import load_case; from dgenv.sim.engine import Simulator\n"
+            "a = Simulator(load_case('wscc9_gencls'), batch=2, record='gens', parallel=False); a.advance(0.02)\n"
+            "b = Simulator(load_case('wscc9_gencls'), batch=2, record='gens', parallel=True); b.advance(0.02)\n"
+            "print(len(a._kernel._advance_scenario.signatures), len(a._kernel._run_one.signatures))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")})
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["1", "1"]

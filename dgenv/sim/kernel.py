@@ -520,9 +520,10 @@ def run_batch(clock, state, sched, net, rec, result, work):
     jacc, status, t_stop = result
     w0, w1, w2, w3, w4, w5 = work
     # the parallel loop takes arrays and scalars only (numba's parfor lowering does not pass
-    # tuples of arrays into its threads): the groups are rebuilt inside
+    # tuples of arrays into its threads): the groups are rebuilt inside. The loop index is cast to
+    # the serial loop's int64 (prange makes it uint64), so both call the same compiled body.
     for b in nb.prange(x.shape[0]):
-        _advance_scenario(b, (step0, h, nsteps, rec_every, vmin, omega_limit), (x, mp, ep, pp, gp, cur),
+        _advance_scenario(np.int64(b), (step0, h, nsteps, rec_every, vmin, omega_limit), (x, mp, ep, pp, gp, cur),
                           (sw_t, sw_s, nsw), (z, vc, zo, vco, gon, zs, zsi, zsp), (rd, ro, rv, rp, rq, rb),
                           (jacc, status, t_stop), (w0, w1, w2, w3, w4, w5))
 
