@@ -4,11 +4,11 @@ A first run of a new version on a machine compiles the simulator's kernels and t
 bookkeeping (``dgenv bench --cold-start`` measures the wait). ``dgenv warmup`` pays that once, up
 front: two child processes compile at the same time, each by running the code that needs the
 kernels on small problems (:data:`PARTS`): for each model set of the shipped cases, the system's
-initialisation, the serial kernel and the thread-pool kernel (``Simulator(parallel=True)``, the
-default outside the environments); in the first process also the environments' bookkeeping (v0
-and v1, parallel and vector views). Both write to the cache every later process reads
-(``dgenv.sim.jit``), so a run after it starts warm. ``scripts/setup.sh`` runs it after
-installing; with a warm cache it takes a few seconds.
+initialisation, the serial kernel, the linearisation and, for the cases with environments, the
+thread-pool kernel (``Simulator(parallel=True)``, the default outside the environments); in the
+first process also the environments' bookkeeping (v0 and v1, parallel and vector views). Both
+write to the cache every later process reads (``dgenv.sim.jit``), so a run after it starts warm.
+``scripts/setup.sh`` runs it after installing; with a warm cache it takes a few seconds.
 """
 
 from __future__ import annotations
@@ -18,32 +18,36 @@ import sys
 import time
 
 PARTS = {
-    "environments": ("ieee37_3mt",),
-    "ship and fuel cell": ("aens", "ieee37_mt_sofc"),
+    "environments": (("ieee37_3mt", True), ("ieee37_mt_sofc", True)),
+    "other cases": (("aens", True), ("wscc9", False), ("wscc9_gencls", False)),
 }
-"""The two processes' cases: every model set of the cases with environments once
-(``dgenv.sim.kernels``; the other feeders share ``ieee37_3mt``'s), split so that both take about as
-long; the first also compiles the environments' bookkeeping. The validation cases (``wscc9``,
-``wscc9_gencls``) compile their kernels on first use, about 10 s each: two more sets would add a
-third to the warmup."""
+"""The two processes' cases, ``(case, with its thread-pool kernel)``: every model set of the shipped
+cases once (``dgenv.sim.kernels``; the other feeders share ``ieee37_3mt``'s), split so that both
+take about as long; the first also compiles the environments' bookkeeping. The thread-pool kernel
+(about 9 s per set) is compiled for the cases with environments, whose vector environments and
+batched runs use it; a single scenario always runs in the calling thread."""
 
 
-def compile_cases(names) -> None:
-    """The kernels of each case's model set: the system initialised, a few steps of the serial
-    kernel with a fault and a trip, the derivatives at the initial point, then two scenarios on
+def compile_cases(cases) -> None:
+    """The kernels of each case's model set (``cases``: :data:`PARTS` entries): the system
+    initialised, a few steps of the serial kernel with a fault and a trip, the derivatives at the
+    initial point, the linearisation (``dgenv.smallsignal``), then, where asked, two scenarios on
     numba's threads (the same compiled scenario body)."""
     from .cases import load_case
     from .sim.engine import Simulator
     from .sim.events import Fault, GenSwitch
+    from .smallsignal import linearise
 
-    for name in names:
+    for name, thread_pool in cases:
         sim = Simulator(load_case(name), batch=2, record="all", parallel=False)
         net = sim.system.net
         sim.add_events([Fault(net.bus_ids[1], 0.01, 0.03)], scenarios=[0])
         sim.add_events([GenSwitch(sim.system.gen_ids[-1], 0.02)], scenarios=[1])
+        linearise(sim, check_equilibrium=False)
         sim.advance(0.04)
         sim.derivatives(0)
-        Simulator(sim.system, batch=2, record="gens", parallel=True).advance(0.02)
+        if thread_pool:
+            Simulator(sim.system, batch=2, record="gens", parallel=True).advance(0.02)
 
 
 def compile_environments() -> None:
@@ -80,7 +84,7 @@ def warmup(progress: bool = True) -> dict:
 
     if progress:
         print(f"dgenv warmup: compiling the kernels into {nb.config.CACHE_DIR} (two processes; "
-              f"about half a minute from an empty cache, a few seconds when warm)", file=sys.stderr)
+              f"about a minute from an empty cache, a few seconds when warm)", file=sys.stderr)
     t0 = time.perf_counter()
     procs = {part: (subprocess.Popen([sys.executable, "-c", f"import dgenv.warmup as w; w.run_part({part!r})"],
                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True),

@@ -72,27 +72,38 @@ def test_simulators_of_one_case_share_a_kernel_and_other_cases_get_their_own():
 
 
 @pytest.mark.slow
-def test_a_case_gives_the_same_bits_on_the_kernel_of_every_model():
-    """The feeder's fault run on its own set's kernel and on the kernel compiled for every
-    registered model (the ZIP solver included): identical records."""
+def test_a_case_gives_the_same_bits_on_a_kernel_of_more_models():
+    """The feeder's fault run on its own set's kernel and on one compiled for more models of
+    every family and with the ZIP solver: identical records (the other models' branches and the
+    load solver, unused, change nothing)."""
     def run(kern):
         sim = Simulator(load_case("ieee37_3mt"), record="gens", parallel=False)
         if kern is not None:
             sim._kernel, sim._run = kern, kern.run_serial
         sim.add_events(line_fault(sim.system.net, 8, 9, 0.3, 0.42, "trip"))
         return sim.run(1.0)
-    own, every = run(None), run(kernel)
+    own = kernels.model_set(DynamicSystem(load_case("ieee37_3mt")))[0]
+    more = kernels.for_set(own | {"GENCLS", "EXST1", "TGOV1"}, zip_loads=True)
+    a, b = run(None), run(more)
     for name in ("delta", "omega", "vt", "pe"):
-        np.testing.assert_array_equal(getattr(own, name), getattr(every, name))
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
 
 
-def test_warmup_covers_the_model_set_of_every_case_with_environments():
+def test_warmup_covers_the_model_set_of_every_shipped_case():
+    """Every case's set is warmed, with the thread-pool kernel for the cases with environments."""
+    from dgenv.cases import list_cases
     from dgenv.cases.profiles import PROFILES
     from dgenv.warmup import PARTS
 
-    warmed = {kernels.model_set(DynamicSystem(load_case(n))) for part in PARTS.values() for n in part}
-    for name in PROFILES:
-        assert kernels.model_set(DynamicSystem(load_case(name))) in warmed, name
+    warmed = {}
+    for part in PARTS.values():
+        for name, pool in part:
+            key = kernels.model_set(DynamicSystem(load_case(name)))
+            warmed[key] = warmed.get(key, False) or pool
+    for name in list_cases():
+        key = kernels.model_set(DynamicSystem(load_case(name)))
+        assert key in warmed, name
+        assert warmed[key] or name not in PROFILES, name
 
 
 @pytest.mark.slow
@@ -103,7 +114,7 @@ def test_thread_pool_and_serial_kernels_share_the_scenario_body(tmp_path):
     code = ("from dgenv.cases import load_case; from dgenv.sim.engine import Simulator\n"
             "a = Simulator(load_case('wscc9_gencls'), batch=2, record='gens', parallel=False); a.advance(0.02)\n"
             "b = Simulator(load_case('wscc9_gencls'), batch=2, record='gens', parallel=True); b.advance(0.02)\n"
-            "print(len(a._kernel._advance_scenario.signatures), len(a._kernel._run_one.signatures))")
+            "print(len(a._kernel._advance_scenario.signatures), len(a._kernel._rk4.signatures))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
                          env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")})
     assert out.returncode == 0, out.stderr[-2000:]

@@ -272,7 +272,8 @@ class Simulator:
         A scenario whose rotor speed leaves ``1 +- omega_limit`` pu is stopped and flagged.
     parallel : bool
         True: scenarios run on numba's thread pool (``kernel.run_batch``); False: one after the
-        other in the calling thread (``run_serial``; same results, less overhead per call).
+        other in the calling thread (``run_serial``; same results, less overhead per call). A
+        single scenario (``batch=1``) always runs in the calling thread.
     """
 
     def __init__(self, case, batch: int = 1, dt=None, record: str = "all",
@@ -296,7 +297,8 @@ class Simulator:
         self.batch, self.dt, self.record, self.record_every = batch, float(dt), record, record_every
         self.omega_limit = float(omega_limit)
         self._kernel = for_system(sys_)      # compiled for the models of this case (dgenv.sim.kernels)
-        self._run = self._kernel.run_batch if parallel else self._kernel.run_serial
+        # one scenario runs in the calling thread whatever ``parallel`` says: a pool has nothing to share
+        self._run = self._kernel.run_batch if parallel and batch > 1 else self._kernel.run_serial
         rep = lambda a: np.repeat(a[None], batch, axis=0).copy()  # noqa: E731
         self.mach, self.exc, self.pss, self.gov = rep(sys_.mach), rep(sys_.exc), rep(sys_.pss), rep(sys_.gov)
         self.x = rep(sys_.x0)

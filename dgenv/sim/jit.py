@@ -51,13 +51,13 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 # OpenMP runtime starts, so it is set here, before any parallel kernel runs.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-# A first run of this source on this machine compiles every kernel it uses (half a minute on two
-# cores, ``dgenv bench --cold-start``); say so once, before the wait, on stderr.
+# A first run of this source on this machine compiles every kernel it uses (15-30 s for one case
+# on two cores, ``dgenv bench --cold-start``); say so once, before the wait, on stderr.
 if not os.path.isdir(nb.config.CACHE_DIR):
     import sys
 
     print(f"dgenv: first run of this version here: compiling the simulator's kernels into "
-          f"{nb.config.CACHE_DIR} (about half a minute, once)", file=sys.stderr)
+          f"{nb.config.CACHE_DIR} (about 20 s for one case, once)", file=sys.stderr)
 
 
 def jit(fn=None, *, inline: str = "never", parallel: bool = False, internal: bool = False):

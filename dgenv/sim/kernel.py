@@ -179,7 +179,7 @@ def _invert(a, m, o):
 def work_arrays(batch: int, ng: int, nz: int) -> tuple:
     """Per-scenario scratch of :func:`run_batch` for a case with ``ng`` machines and ``nz`` ZIP
     buses: the stacked :func:`zip_scratch` arrays, then ``w``, ``out`` and ``om0`` of
-    :func:`_run_one`. The caller keeps them between calls (the ZIP solution starts from the
+    :func:`_advance_scenario`. The caller keeps them between calls (the ZIP solution starts from the
     last one); zero a scenario's ``[0]`` and ``[2]`` rows to start it afresh."""
     ninj = ng + nz
     return (np.zeros((batch, ninj + ng), dtype=np.complex128),
@@ -395,25 +395,33 @@ def _nan_rows(r0, r1, rec_delta, rec_omega, rec_vt, rec_pe, rec_qe, rec_vbus):
 
 
 @jit(internal=True)
-def _run_one(b, clock, state, sched, net, rec, jacc, work):
-    """Integrate scenario ``b`` of the batch (the grouped arrays of :func:`run_batch`) over
-    ``nsteps`` steps; returns ``(state_index, status, t_stop)``.
+def _advance_scenario(b, clock, state, sched, net, rec, result, work):
+    """The body shared by :func:`run_batch` and :func:`run_serial`: integrate scenario ``b`` of
+    the batch (the grouped arrays of :func:`run_batch`) over ``nsteps`` steps and write back its
+    network condition, status and stop time. A scenario that is not running gets its last
+    switching state and NaN records.
 
     The first RK4 stage of each step is the evaluation at the step's start; records at a
     step boundary reuse it, and only the final record needs an evaluation of its own (the
     network and outputs, without the derivatives). The ZIP solution starts from the scenario's
     last one (its scratch in ``work``). The scenario is running at the start; it stops
     (status != 0, NaN records from then on) when its state diverges. The batch arrays are
-    passed whole and sliced here.
+    passed whole and sliced here (one compiled level: each level re-optimises the code it calls).
     """
     step0, h, nsteps, rec_every, vmin, omega_limit = clock
     xs, mps, eps, pps, gps, curs = state
     sw_ts, sw_ss, nsws = sched
+    jaccs, status, t_stops = result
+    if status[b] != ST_OK:
+        if nsws[b] > 0:
+            curs[b] = sw_ss[b, nsws[b] - 1]
+        _nan_rows(0, rec[0].shape[1], rec[0][b], rec[1][b], rec[2][b], rec[3][b], rec[4][b], rec[5][b])
+        return
     zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool = net
     x, mp, ep, pp, gp, cur = xs[b], mps[b], eps[b], pps[b], gps[b], curs[b]
     sw_t, sw_s, nsw = sw_ts[b], sw_ss[b], nsws[b]
     rec_delta, rec_omega, rec_vt, rec_pe, rec_qe = rec[0][b], rec[1][b], rec[2][b], rec[3][b], rec[4][b]
-    rec_vbus, jacc = rec[5][b], jacc[b]
+    rec_vbus, jacc = rec[5][b], jaccs[b]
     iinj, v, nw, w, out, om0 = work[0][b], work[1][b], work[2][b], work[3][b], work[4][b], work[5][b]
     ng = x.shape[0]
     nz = zsipool.shape[1]
@@ -474,26 +482,10 @@ def _run_one(b, clock, state, sched, net, rec, jacc, work):
         st = _status(x, mp, gon, omega_limit)
         if st != ST_OK:
             t_stop = t_end
-    return cur, st, t_stop
-
-
-@jit(internal=True)
-def _advance_scenario(b, clock, state, sched, net, rec, result, work):
-    """The body shared by :func:`run_batch` and :func:`run_serial`: scenario ``b`` advanced, or,
-    when it is not running, given its last switching state and NaN records without a call of
-    :func:`_run_one`; its condition, status and stop time written back."""
-    jacc, status, t_stop = result
-    cur, sw_s, nsw = state[5], sched[1], sched[2]
-    if status[b] != ST_OK:
-        if nsw[b] > 0:
-            cur[b] = sw_s[b, nsw[b] - 1]
-        _nan_rows(0, rec[0].shape[1], rec[0][b], rec[1][b], rec[2][b], rec[3][b], rec[4][b], rec[5][b])
-        return
-    c, s, ts = _run_one(b, clock, state, sched, net, rec, jacc, work)
-    cur[b] = c
-    if s != ST_OK:
-        status[b] = s
-        t_stop[b] = ts
+    curs[b] = cur
+    if st != ST_OK:
+        status[b] = st
+        t_stops[b] = t_stop
 
 
 @jit(parallel=True)
