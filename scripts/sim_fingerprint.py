@@ -28,7 +28,8 @@ on another CPU model (its instruction set and math library), so the file records
 was made on (LLVM host name). Kernels compiled in the running process and the same kernels
 loaded from numba's cache give the same bits (``dgenv.sim.jit``), and the test checks that too.
 
-Usage: ``python scripts/sim_fingerprint.py [OUT.json]`` (default: print to stdout).
+Usage: ``python scripts/sim_fingerprint.py [OUT.json] [--part K/N]`` (default: every case, printed to
+stdout; ``--part K/N``: the cases of every N-th group of cases that share a model set, from number K).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ from dgenv.cases.andes_export import to_andes  # noqa: E402
 from dgenv.cases.loader import list_cases  # noqa: E402
 from dgenv.sim.engine import Simulator, step_limit  # noqa: E402
 from dgenv.sim.events import Fault, GenSwitch, LineSwitch, LoadStep  # noqa: E402
+from dgenv.sim.models import REGISTRY  # noqa: E402
 
 T_END = 1.5
 RECORDED = ("delta", "omega", "vt", "pe", "qe", "vphasor")
@@ -140,16 +142,39 @@ def fingerprint_case(case) -> dict:
     return out
 
 
-def fingerprint() -> dict:
+def _by_model_set(cases: dict) -> list:
+    """The case names grouped by the typed models their records name (the cases of one group
+    share a compiled kernel, ``dgenv.sim.kernels``), groups and names in sorted order."""
+    groups = {}
+    for name, case in cases.items():
+        key = tuple(sorted(m for m, s in REGISTRY.items() if s.typed and case.records(m)))
+        groups.setdefault(key, []).append(name)
+    return [sorted(groups[k]) for k in sorted(groups)]
+
+
+def fingerprint(part: int = 0, parts: int = 1) -> dict:
+    """The fingerprint of the cases of every ``parts``-th model-set group from number ``part``
+    (all cases by default: the test takes two shares in two processes at once, each compiling
+    its own sets)."""
     import llvmlite.binding as llvm
 
+    cases = variants()
+    names = [n for k, group in enumerate(_by_model_set(cases)) if k % parts == part for n in group]
     return {"cpu": llvm.get_host_cpu_name(), "t_end": T_END,
-            "cases": {name: fingerprint_case(case) for name, case in variants().items()}}
+            "cases": {name: fingerprint_case(cases[name]) for name in names}}
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    text = json.dumps(fingerprint(), indent=1, sort_keys=True) + "\n"
+    """``[OUT.json] [--part K/N]``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    part, parts = 0, 1
+    if "--part" in argv:
+        i = argv.index("--part")
+        part, parts = (int(v) for v in argv[i + 1].split("/"))
+        del argv[i:i + 2]
+        if not 0 <= part < parts:
+            raise SystemExit(f"--part: K/N needs 0 <= K < N, got {part}/{parts}")
+    text = json.dumps(fingerprint(part, parts), indent=1, sort_keys=True) + "\n"
     if argv:
         Path(argv[0]).write_text(text)
     else:

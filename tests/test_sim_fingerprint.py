@@ -8,8 +8,9 @@ LAPACK may vary, agree to 1e-9 of the largest. On a CPU other than the one the f
 and largest values must still agree (to 1e-6). A deliberate change of behaviour regenerates
 the file: ``python scripts/sim_fingerprint.py tests/data/sim_fingerprint.json``.
 
-The fingerprint is taken twice in subprocesses that share an empty numba cache: the first
-compiles every kernel, the second loads them from the cache. Both must equal the stored file:
+The fingerprint is taken twice in subprocesses that share an empty numba cache: the first time
+two processes at once compile every kernel (each for its half of the cases), the second time one
+process loads them from the cache. Both must equal the stored file:
 the simulator's results may not depend on where its machine code came from (``dgenv.sim.jit``
 explains why the kernels are compiled without ``fastmath``).
 """
@@ -27,17 +28,27 @@ ROOT = Path(__file__).resolve().parents[1]
 STORED = ROOT / "tests" / "data" / "sim_fingerprint.json"
 
 
-def _fingerprint(out: Path, cache: Path) -> dict:
+def _fingerprint(out: Path, cache: Path, parts: int = 1) -> dict:
+    """The fingerprint script in ``parts`` processes at once (each its share of the cases, the
+    same cache), merged."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
-    subprocess.run([sys.executable, str(ROOT / "scripts" / "sim_fingerprint.py"), str(out)], check=True, cwd=ROOT,
-                   env=env)
-    return json.loads(out.read_text())
+    script = str(ROOT / "scripts" / "sim_fingerprint.py")
+    files = [out.with_suffix(f".{k}.json") for k in range(parts)]
+    procs = [subprocess.Popen([sys.executable, script, str(f), "--part", f"{k}/{parts}"], cwd=ROOT, env=env)
+             for k, f in enumerate(files)]
+    assert all(p.wait() == 0 for p in procs), "a fingerprint process failed"
+    merged = json.loads(files[0].read_text())
+    for f in files[1:]:
+        part = json.loads(f.read_text())
+        assert part["cpu"] == merged["cpu"]
+        merged["cases"].update(part["cases"])
+    return merged
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("fp")
-    compiled = _fingerprint(tmp / "compiled.json", tmp / "cache")
+    compiled = _fingerprint(tmp / "compiled.json", tmp / "cache", parts=2)     # each model set compiled once
     assert any((tmp / "cache").rglob("*.nbi")), "the first run wrote no cache"
     return compiled, _fingerprint(tmp / "cached.json", tmp / "cache")
 
