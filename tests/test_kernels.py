@@ -2,6 +2,7 @@
 generated dispatch and kernel texts, module reuse, and that a case's results do not depend on
 the set its kernel was compiled for."""
 
+import inspect
 import os
 import subprocess
 import sys
@@ -54,7 +55,7 @@ def test_kernel_copy_sets_its_model_set_and_load_solver():
     text = kernels.source({"GENROU", "SEXS"}, zip_loads=False)
     assert "MODELS = ('GENROU', 'SEXS')" in text
     assert "ZIP_LOADS = False" in text
-    assert text.count("\n") == kernels.inspect.getsource(kernel).count("\n")     # two lines changed, no more
+    assert text.count("\n") == inspect.getsource(kernel).count("\n")     # two lines changed, no more
     mod = kernels.for_set({"GENROU", "SEXS"}, zip_loads=False)
     assert mod.MODELS == ("GENROU", "SEXS") and mod.ZIP_LOADS is False
     assert mod.D.__file__ != dispatch.compiled.__file__

@@ -17,6 +17,8 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from ..sim.jit import jit
+
 V_SCALE = 0.1        # pu of terminal voltage per unit of observation
 W_SCALE = 0.01       # pu of speed per unit of observation
 OBS_CLIP = 10.0      # observations are clipped to [-OBS_CLIP, OBS_CLIP]
@@ -24,8 +26,8 @@ OBS_CLIP = 10.0      # observations are clipped to [-OBS_CLIP, OBS_CLIP]
 V_RUNNING, V_STABLE, V_LOS, V_COLLAPSE, V_DIVERGED, V_ALL_OFF, V_FREQ = 0, 1, 2, 3, 4, 5, 6
 
 _jit = nb.njit(cache=True, error_model="numpy")
-_jit_internal = nb.njit(cache=True, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)
-"""For a function called from compiled code only: no wrappers for Python and C callers (less to compile)."""
+_jit_internal = jit(internal=True)
+"""For a function called from compiled code only (``dgenv.sim.jit.jit``: no Python or C wrappers)."""
 
 
 class StepSettings(NamedTuple):

@@ -205,10 +205,7 @@ def source(models=None) -> str:
     """The text of the generated dispatch module for ``models`` (model names; None: every
     registered model). A row whose type code belongs to a model outside ``models`` would be read
     as "no model": :func:`models_of` gives the set a system needs."""
-    models = frozenset(REGISTRY if models is None else models)
-    unknown = sorted(models - set(REGISTRY))
-    if unknown:
-        raise ValueError(f"models: {unknown} are not registered models (known: {sorted(REGISTRY)})")
+    models = frozenset(REGISTRY) if models is None else checked_models(models)
     lay = slot_layout()
     mods = []
     for family in ("mach", "exc", "pss", "gov"):
@@ -225,6 +222,15 @@ def source(models=None) -> str:
     body = _machines(lay, models)
     body += _clamp_and_rates(models)
     return "\n".join(head + ["", ""] + body)
+
+
+def checked_models(models) -> frozenset:
+    """``models`` (model names) as a set; ``ValueError`` naming any that is not registered."""
+    models = frozenset(models)
+    unknown = sorted(models - set(REGISTRY))
+    if unknown:
+        raise ValueError(f"models: {unknown} are not registered models (known: {sorted(REGISTRY)})")
+    return models
 
 
 def models_of(rows: dict) -> frozenset:

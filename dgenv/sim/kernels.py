@@ -13,6 +13,7 @@ sets never mix: the same equations, the same results to the bit (``tests/test_ke
 
 from __future__ import annotations
 
+import functools
 import inspect
 
 from . import dispatch, kernel
@@ -27,14 +28,18 @@ def source(models, zip_loads: bool) -> str:
     for line in (_MODELS_LINE, _ZIP_LINE):
         if text.count(line) != 1:
             raise RuntimeError(f"dgenv.sim.kernel: the line {line!r} must appear once")
-    names = tuple(sorted(models))
-    dispatch.source(names)               # a clear error for an unknown model name, before any file is written
+    names = tuple(sorted(dispatch.checked_models(models)))     # a clear error before any file is written
     text = text.replace(_MODELS_LINE, f"MODELS = {names!r}  # the model set of this copy (dgenv.sim.kernels)")
     return text.replace(_ZIP_LINE, f"ZIP_LOADS = {bool(zip_loads)!r}  # whether this copy solves ZIP loads")
 
 
 def for_set(models, zip_loads: bool):
     """The kernel module for ``models`` and ``zip_loads`` (made and imported once per process)."""
+    return _module(frozenset(models), bool(zip_loads))
+
+
+@functools.lru_cache(maxsize=None)
+def _module(models: frozenset, zip_loads: bool):
     return dispatch.load_generated("kernel", source(models, zip_loads))
 
 
