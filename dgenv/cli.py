@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 
 SIMULATE_EXIT_CODES = """exit codes: 0 the run is stable (every machine in step; an island's frequency
@@ -327,6 +328,22 @@ EXTERNAL_COMMANDS = {
 }
 
 
+LONG_COMMANDS = frozenset({"reproduce", "bench", "design", "database", "classifier", "benchmark", "headroom",
+                           "tune-time-only", "study"})
+"""Commands that run for minutes on compiled kernels: on a machine without a finished compile they
+compile what they use in the process (and so do their child processes) instead of starting
+uncompiled while a background process compiles (``dgenv.sim.tiers``), which suits a first
+``simulate`` or environment step."""
+
+
+def _compiled_from_the_start() -> None:
+    os.environ.setdefault("DGENV_JIT", "inline")
+    if os.environ["DGENV_JIT"] == "inline":
+        from .sim import tiers
+
+        tiers.use_compiled()
+
+
 # the studies of ``dgenv reproduce`` (``dgenv.reproduce.STUDIES``, kept in step by a test), one line
 # each for ``dgenv reproduce --help`` without importing the studies
 STUDY_HELP = {
@@ -456,6 +473,8 @@ def _run(argv) -> int:
         parser.error("case export needs --out FILE")
     if args.command == "database" and args.action == "build" and not args.case:
         parser.error("database build needs --case CASE")
+    if args.command in LONG_COMMANDS:
+        _compiled_from_the_start()
     from .sim.powerflow import PowerFlowError
 
     try:

@@ -13,6 +13,7 @@ write to the cache every later process reads (``dgenv.sim.jit``), so a run after
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -76,18 +77,51 @@ def run_part(part: str) -> None:
         compile_environments()
 
 
+def _hold_lock(progress: bool) -> int:
+    """The compile lock (``dgenv.sim.tiers.LOCK``): the descriptor passed by the process that
+    started this one in the background, or taken here, waiting for a compile already running."""
+    from .sim import tiers
+
+    fcntl = tiers.fcntl
+    if fcntl is None:                   # pragma: no cover - no file locks (Windows)
+        return -1
+    if "DGENV_WARMUP_LOCK_FD" in os.environ:
+        return int(os.environ.pop("DGENV_WARMUP_LOCK_FD"))
+    fd = tiers.open_lock()
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        if progress:
+            print(f"dgenv warmup: waiting for the compile already running (log: {tiers.cache_path(tiers.LOG)})",
+                  file=sys.stderr)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+    return fd
+
+
 def warmup(progress: bool = True) -> dict:
-    """Compile both parts (:data:`PARTS`) in two child processes at once; ``{"wall_s", "parts":
-    {part: s}, "cache"}``.
-    ``RuntimeError`` with the child's last line when one fails."""
+    """Compile both parts (:data:`PARTS`) in two child processes at once, holding the compile
+    lock, then mark the cache compiled (``dgenv.sim.tiers.MARKER``: processes started after it
+    run compiled from their first call); ``{"wall_s", "parts": {part: s}, "cache"}``.
+    ``RuntimeError`` with the child's last line when one fails (and no marker)."""
+    from .sim import tiers
     from .sim.jit import nb
 
+    lock = _hold_lock(progress)
+    try:
+        return _compile_parts(progress, nb.config.CACHE_DIR, tiers)
+    finally:
+        if lock >= 0:
+            os.close(lock)
+
+
+def _compile_parts(progress: bool, cache: str, tiers) -> dict:
     if progress:
-        print(f"dgenv warmup: compiling the kernels into {nb.config.CACHE_DIR} (two processes; "
+        print(f"dgenv warmup: compiling the kernels into {cache} (two processes; "
               f"about a minute from an empty cache, a few seconds when warm)", file=sys.stderr)
     t0 = time.perf_counter()
+    env = {**os.environ, "DGENV_JIT": "inline"}
     procs = {part: (subprocess.Popen([sys.executable, "-c", f"import dgenv.warmup as w; w.run_part({part!r})"],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True),
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env),
                     time.perf_counter()) for part in PARTS}
     out = {}
     while len(out) < len(procs):
@@ -100,7 +134,8 @@ def warmup(progress: bool = True) -> dict:
         if p.returncode != 0:
             last = (err or "").strip().splitlines()[-1:] or ["(no message)"]
             raise RuntimeError(f"warmup: compiling the {part} failed: {last[0]}")
-    res = {"wall_s": round(time.perf_counter() - t0, 2), "parts": out, "cache": nb.config.CACHE_DIR}
+    tiers.write_marker()
+    res = {"wall_s": round(time.perf_counter() - t0, 2), "parts": out, "cache": cache}
     if progress:
         print(f"dgenv warmup: done in {res['wall_s']:.1f} s", file=sys.stderr)
     return res
@@ -111,6 +146,8 @@ def add_cli(sub) -> None:
     p = sub.add_parser("warmup", help="compile every kernel into numba's cache once (two processes)",
                        description=__doc__.split("\n\n")[1])
     p.add_argument("--json", action="store_true", help="print the timings as one JSON object")
+    p.add_argument("--background", action="store_true",
+                   help="as started by a first run (dgenv.sim.tiers): the output goes to the cache's warmup.log")
     p.set_defaults(func=_cmd)
 
 
@@ -118,6 +155,8 @@ def _cmd(args) -> int:
     import json
 
     res = warmup(progress=not args.json)
+    if args.background:
+        print(f"dgenv warmup (background): done in {res['wall_s']:.1f} s", file=sys.stderr)
     if args.json:
         print(json.dumps(res))
     return 0

@@ -8,7 +8,7 @@ from dgenv.speed import cold_start
 
 
 def test_the_environment_record_is_cumulative_and_complete():
-    rec = cold_start._child_env("ieee37_2mt_v0", numba.config.CACHE_DIR)
+    rec = cold_start._child_env("ieee37_2mt_v0", numba.config.CACHE_DIR, mode="inline")
     keys = ("import_s", "make_s", "first_reset_s", "first_step_s", "process_s")
     assert set(rec) == set(keys)
     assert all(rec[a] <= rec[b] for a, b in zip(keys, keys[1:]))
@@ -16,7 +16,7 @@ def test_the_environment_record_is_cumulative_and_complete():
 
 
 def test_the_simulate_record_runs_the_cli_to_its_verdict():
-    rec = cold_start._child_simulate("ieee37_3mt", numba.config.CACHE_DIR)
+    rec = cold_start._child_simulate("ieee37_3mt", numba.config.CACHE_DIR, mode="inline")
     assert rec["exit"] in (0, 3) and rec["wall_s"] > 0
 
 
@@ -41,3 +41,22 @@ def test_warmup_compiles_in_two_processes_and_reports_each():
     assert set(res["parts"]) == set(PARTS) and all(t > 0 for t in res["parts"].values())
     assert res["wall_s"] >= max(res["parts"].values()) - 0.1
     assert res["cache"] == numba.config.CACHE_DIR
+    from dgenv.sim import tiers
+
+    assert tiers.compiled_here()                   # later processes start compiled
+
+
+def test_waiting_for_a_background_compile_that_stopped_unmarked_fails(tmp_path):
+    import subprocess
+    import sys
+    import time
+
+    import pytest
+
+    from dgenv.sim import tiers
+
+    done = subprocess.Popen([sys.executable, "-c", "pass"])
+    done.wait()
+    (tmp_path / tiers.PID).write_text(f"{done.pid}\n")
+    with pytest.raises(RuntimeError, match="did not finish"):
+        cold_start._wait_for_background(str(tmp_path), time.perf_counter())

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba as nb
 import numpy as np
 
 from ..sim.jit import jit
@@ -25,7 +24,7 @@ OBS_CLIP = 10.0      # observations are clipped to [-OBS_CLIP, OBS_CLIP]
 
 V_RUNNING, V_STABLE, V_LOS, V_COLLAPSE, V_DIVERGED, V_ALL_OFF, V_FREQ = 0, 1, 2, 3, 4, 5, 6
 
-_jit = nb.njit(cache=True, error_model="numpy")
+_jit = jit
 _jit_internal = jit(internal=True)
 """For a function called from compiled code only (``dgenv.sim.jit.jit``: no Python or C wrappers)."""
 

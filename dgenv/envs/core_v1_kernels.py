@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
-_jit = nb.njit(cache=True, error_model="numpy")
+from ..sim.jit import jit as _jit
+
 FAM_GOV, FAM_EXC, FAM_MACH = 0, 1, 2
 
 

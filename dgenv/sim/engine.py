@@ -37,7 +37,7 @@ from typing import Iterable
 
 import numpy as np
 
-from . import layout as L
+from . import layout as L, tiers
 from .jit import jit
 from .kernel import ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, work_arrays
 from .kernels import for_system
@@ -712,6 +712,7 @@ class Simulator:
             raise ValueError(f"advance: the records of {duration:g} s ({nsteps} steps) need {need / 2**30:.1f} GiB "
                              f"of memory, {avail / 2**30:.1f} GiB is available: advance in shorter pieces "
                              f"or record less (record, record_every)")
+        tiers.expect_steps(self.batch * nsteps)
         step0 = self._step
         t1 = (step0 + nsteps) * self.dt
         sw_t, sw_s, nsw = self._schedule(t1)

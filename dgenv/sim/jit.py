@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numba as nb
 
+from . import tiers
+
 
 def _cache_dir() -> str:
     src = Path(__file__).parent
@@ -51,9 +53,13 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 # OpenMP runtime starts, so it is set here, before any parallel kernel runs.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-# A first run of this source on this machine compiles every kernel it uses (15-30 s for one case
-# on two cores, ``dgenv bench --cold-start``); say so once, before the wait, on stderr.
-if not os.path.isdir(nb.config.CACHE_DIR):
+tiers.begin()
+
+# A first run of this source on this machine, compiling in the process (``DGENV_JIT=inline``),
+# compiles every kernel it uses (15-30 s for one case on two cores, ``dgenv bench --cold-start``);
+# say so once, before the wait, on stderr. (In the default mode the kernels run uncompiled while
+# a background process compiles them: ``dgenv.sim.tiers`` says so when it starts it.)
+if tiers.tier() == "compiled" and not os.path.isdir(nb.config.CACHE_DIR):
     import sys
 
     print(f"dgenv: first run of this version here: compiling the simulator's kernels into "
@@ -62,8 +68,10 @@ if not os.path.isdir(nb.config.CACHE_DIR):
 
 def jit(fn=None, *, inline: str = "never", parallel: bool = False, internal: bool = False):
     """``numba.njit`` with the project's settings. ``internal=True``: a function called from
-    compiled code only, compiled without the wrappers that let Python (and C) call it."""
+    compiled code only, compiled without the wrappers that let Python (and C) call it. In the
+    uncompiled tier (``dgenv.sim.tiers``) Python calls run the function's Python code."""
     def wrap(f):
         extra = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True} if internal else {}
-        return nb.njit(cache=True, error_model="numpy", inline=inline, parallel=parallel, **extra)(f)
+        compiled = nb.njit(cache=True, error_model="numpy", inline=inline, parallel=parallel, **extra)(f)
+        return tiers.tiered(compiled, internal)
     return wrap(fn) if fn is not None else wrap

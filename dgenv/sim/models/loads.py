@@ -89,6 +89,16 @@ def check_load_model(model: dict) -> dict:
 
 
 @jit(inline="always")
+def _admittance_at(s_i, s_p, vmin):
+    """``conj(s_i) / vmin + conj(s_p) / vmin^2``: the admittance of both shares at ``vmin``,
+    divided part by part (the same bits as numba's complex-by-real division, and as CPython's;
+    NumPy's complex scalars divide through a reciprocal, which rounds differently when the
+    kernel runs uncompiled)."""
+    vm2 = vmin * vmin
+    return complex(s_i.real / vmin + s_p.real / vm2, -(s_i.imag / vmin) - s_p.imag / vm2)
+
+
+@jit(inline="always")
 def zip_injection(v, s_i, s_p, vmin):
     """Current injected into the network by the current and power shares of a load.
 
@@ -99,7 +109,7 @@ def zip_injection(v, s_i, s_p, vmin):
     m2 = v.real * v.real + v.imag * v.imag
     if m2 < vmin * vmin:
         # Below vmin both shares are constant impedances equal to their value at vmin.
-        y = s_i.conjugate() / vmin + s_p.conjugate() / (vmin * vmin)
+        y = _admittance_at(s_i, s_p, vmin)
         return -y * v
     r = 1.0 / m2
     return -v * (s_i.conjugate() * math.sqrt(r) + s_p.conjugate() * r)
@@ -117,7 +127,7 @@ def zip_injection_jacobian(v, s_i, s_p, vmin):
     """
     m2 = v.real * v.real + v.imag * v.imag
     if m2 < vmin * vmin:
-        y = s_i.conjugate() / vmin + s_p.conjugate() / (vmin * vmin)
+        y = _admittance_at(s_i, s_p, vmin)
         return -y * v, -y.real, y.imag, -y.imag, -y.real
     r = 1.0 / m2
     ic = -s_i.conjugate() * v * math.sqrt(r)

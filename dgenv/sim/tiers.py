@@ -1,0 +1,260 @@
+"""Two tiers for every compiled function: run uncompiled until this machine's compile is done.
+
+Compiling the kernels of one case takes numba 15-30 s on two cores; the same Python code run
+uncompiled reaches a first environment step in about a second and simulates 5 s of a feeder
+in about one (about 30 times slower per environment step than compiled code, and hundreds of
+times slower per scenario in a large batch). So a process that finds no finished compile for
+this source (the marker :data:`MARKER` in numba's cache directory, ``dgenv.sim.jit``) starts in
+the **uncompiled tier**: a Python call into a compiled function runs its Python code
+(``py_func``), and every call it makes to other compiled functions does the same. On its first
+such call the process starts ``dgenv warmup`` in the background (a detached process on the
+other core, under the lock :data:`LOCK`, log in :data:`LOG`); once the warmup writes the marker,
+the next call from Python switches the process to the **compiled tier** for good, loading the
+compiled code from the cache. The switch happens only between calls from Python, never inside
+one, and it changes the class of each function object (``numba``'s ``CPUDispatcher``), so code
+that holds a function keeps working and a compiled process pays nothing for the tiers.
+
+Both tiers give the same bits: the kernels use IEEE arithmetic as written (no ``fastmath``),
+Python's ``math`` calls the same C library as numba's compiled code, and where NumPy scalars
+round differently from numba (complex division) the kernels divide part by part
+(``tests/test_tiers.py`` compares the tiers on every shipped case). Where uncompiled Python
+raises (``math.sqrt`` of a negative number, an overflow, a division of Python floats by zero)
+and compiled code gives NaN or inf, the call's array arguments are restored from a copy taken
+before it, the process switches to the compiled tier (compiling here what it lacks), and the
+call runs again compiled.
+
+The process also switches, compiling what it needs itself, when one call would be long
+uncompiled (a batched run of more than :data:`PYTHON_TIER_MAX_STEPS` scenario-steps, see
+:func:`expect_steps`) or when the background compile stopped without writing the marker.
+
+``DGENV_JIT`` chooses: ``auto`` (the default, as above), ``inline`` (always compiled: a cold
+process compiles what it calls, and waits for it) or ``python`` (uncompiled, no background
+compile, until :func:`use_compiled`; for debugging a model in Python). Without ``fcntl`` (no
+file locks) ``auto`` behaves as ``inline``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numba as nb
+import numpy as np
+from numba.core.registry import CPUDispatcher
+
+MODES = ("auto", "inline", "python")
+MARKER = "compiled.json"
+"""File written (atomically) in the cache directory by ``dgenv warmup`` once every kernel is
+compiled: ``{"schema": 1, "numba": ..., "written": ...}``."""
+MARKER_SCHEMA = 1
+LOCK = "warmup.lock"
+"""The lock (``flock``) held by the process that compiles for this cache directory."""
+LOG = "warmup.log"
+"""The background warmup's output."""
+PID = "warmup.pid"
+"""The process id of the last background warmup started (also its process group)."""
+PYTHON_TIER_MAX_STEPS = 20_000
+"""Scenario-steps (``batch x steps``) above which one simulator call switches to the compiled
+tier rather than run uncompiled (20,000 steps: about 20 s uncompiled on the development
+machine, about the compile time of one case)."""
+_POLL_S = 1.0                       # the marker and the lock are looked at most once a second
+
+try:
+    import fcntl
+except ImportError:                 # pragma: no cover - no file locks (Windows)
+    fcntl = None
+
+
+def mode() -> str:
+    """``DGENV_JIT`` (``ValueError`` naming it when it is not one of :data:`MODES`)."""
+    value = os.environ.get("DGENV_JIT", "auto")
+    if value not in MODES:
+        raise ValueError(f"DGENV_JIT must be one of {', '.join(MODES)}, got {value!r}")
+    return "inline" if value == "auto" and fcntl is None else value
+
+
+def cache_path(name: str) -> str:
+    """``name`` in numba's cache directory (set by ``dgenv.sim.jit``)."""
+    return os.path.join(nb.config.CACHE_DIR, name)
+
+
+def compiled_here() -> bool:
+    """Whether the marker of a finished compile exists for this cache directory."""
+    return os.path.isfile(cache_path(MARKER))
+
+
+def write_marker() -> None:
+    """Write :data:`MARKER` atomically (a temporary file renamed over it)."""
+    os.makedirs(nb.config.CACHE_DIR, exist_ok=True)
+    tmp = cache_path(f".{MARKER}.{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        json.dump({"schema": MARKER_SCHEMA, "numba": nb.__version__, "written": time.time()}, f)
+    os.replace(tmp, cache_path(MARKER))
+
+
+def open_lock() -> int:
+    """A descriptor of :data:`LOCK` (created if missing)."""
+    os.makedirs(nb.config.CACHE_DIR, exist_ok=True)
+    return os.open(cache_path(LOCK), os.O_RDWR | os.O_CREAT, 0o644)
+
+
+def compile_running() -> bool:
+    """Whether some process holds :data:`LOCK` (a warmup compiling for this cache directory)."""
+    if fcntl is None:
+        return False
+    fd = open_lock()
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)                # closing releases a lock taken on it
+    return False
+
+
+def start_background(command=None) -> bool:
+    """Start ``command`` (default: ``python -m dgenv warmup --background``) detached, holding
+    :data:`LOCK` for as long as it runs (the descriptor passed in ``DGENV_WARMUP_LOCK_FD``),
+    output to :data:`LOG`. Returns False, starting nothing, when another process holds the lock."""
+    fd = open_lock()
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return False
+    command = command or [sys.executable, "-m", "dgenv", "warmup", "--background"]
+    env = {**os.environ, "DGENV_JIT": "inline", "DGENV_WARMUP_LOCK_FD": str(fd)}
+    try:
+        with open(cache_path(LOG), "w") as log:
+            child = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=log, stderr=log, env=env,
+                                     pass_fds=(fd,), start_new_session=True)
+        with open(cache_path(PID), "w") as f:
+            f.write(f"{child.pid}\n")
+    finally:
+        os.close(fd)                # the child's copy keeps the lock
+    return True
+
+
+class _State:
+    tier = "compiled"               # "python" or "compiled"
+    depth = 0                       # calls from Python into the uncompiled tier now running
+    started = False                 # whether this process started the background compile
+    checked = 0.0                   # time.monotonic() of the last look at the marker and lock
+    functions: list = []            # the functions in the uncompiled tier
+
+
+def tier() -> str:
+    """``"python"`` (uncompiled) or ``"compiled"``: the tier of this process."""
+    return _State.tier
+
+
+def begin() -> None:
+    """Choose the process's first tier (called once, by ``dgenv.sim.jit`` at import): uncompiled
+    in ``python`` mode, and in ``auto`` mode when no finished compile is marked."""
+    if nb.config.DISABLE_JIT:
+        return
+    m = mode()
+    if m == "python" or (m == "auto" and not compiled_here()):
+        _State.tier = "python"
+
+
+def tiered(dispatcher, internal: bool):
+    """Register ``dispatcher`` (just made by ``numba.njit``) with the uncompiled tier while the
+    process is in it; a function ``internal`` to compiled code stays uncompiled when called
+    from Python even after the switch (compiled, it has no wrapper that Python could call)."""
+    if _State.tier == "python":
+        dispatcher.__class__ = Uncompiled
+        dispatcher._dgenv_internal = internal
+        _State.functions.append(dispatcher)
+    return dispatcher
+
+
+def use_compiled(reason: str | None = None) -> None:
+    """Switch this process to the compiled tier (``reason``, when given, printed on stderr: the
+    compile it causes here). No effect when already compiled."""
+    if _State.tier == "compiled":
+        return
+    if _State.depth:
+        raise RuntimeError("use_compiled: called from inside an uncompiled kernel call")
+    _State.tier = "compiled"
+    for d in _State.functions:
+        if not d._dgenv_internal:
+            d.__class__ = CPUDispatcher
+    if reason:
+        print(f"dgenv: compiling the kernels in this process ({reason}; about 20 s for one case)",
+              file=sys.stderr)
+
+
+def expect_steps(steps: int) -> None:
+    """Called before a simulator call of ``steps`` scenario-steps: switch to the compiled tier
+    when the call would be long uncompiled (:data:`PYTHON_TIER_MAX_STEPS`)."""
+    if _State.tier == "python" and steps > PYTHON_TIER_MAX_STEPS and mode() == "auto":
+        use_compiled(f"a run of {steps:,} scenario-steps")
+
+
+def _poll() -> None:
+    """Between calls from Python: switch when the compile is marked done; start the background
+    compile when none runs; compile here when the one this process started stopped unfinished."""
+    now = time.monotonic()
+    if mode() != "auto" or now - _State.checked < _POLL_S:
+        return
+    _State.checked = now
+    if compiled_here():
+        use_compiled()
+        return
+    try:
+        running = compile_running()
+    except OSError as exc:          # no usable cache directory: nothing to compile into
+        use_compiled(f"no background compile: {exc}")
+        return
+    if not running:
+        if compiled_here():         # finished between the two looks
+            use_compiled()
+        elif _State.started:
+            use_compiled(f"the background compile stopped unfinished; see {cache_path(LOG)}")
+        else:
+            _State.started = start_background()
+            if _State.started:
+                print(f"dgenv: first run of this version here: the kernels compile in the background "
+                      f"(dgenv warmup, about a minute on two cores, once; log: {cache_path(LOG)}); until "
+                      f"then they run uncompiled, slower", file=sys.stderr)
+
+
+def _arrays(args, out):
+    for a in args:
+        if isinstance(a, np.ndarray):
+            if a.flags.writeable:
+                out.append(a)
+        elif isinstance(a, (tuple, list)):
+            _arrays(a, out)
+    return out
+
+
+class Uncompiled(CPUDispatcher):
+    """A compiled function in the uncompiled tier: called from Python, it runs its Python code
+    (see the module docstring). Compiled callers call it compiled, as any numba function."""
+
+    def __call__(self, *args, **kws):
+        if _State.depth:
+            return self.py_func(*args, **kws)
+        if _State.tier == "python":
+            _poll()
+        if self.__class__ is not Uncompiled:        # switched by the poll
+            return self(*args, **kws)
+        saved = [(a, a.copy()) for a in _arrays(args, [])] if _State.tier == "python" else []
+        _State.depth += 1
+        try:
+            with np.errstate(all="ignore"):
+                return self.py_func(*args, **kws)
+        except (ArithmeticError, ValueError):
+            if self._dgenv_internal or _State.tier == "compiled":
+                raise
+        finally:
+            _State.depth -= 1
+        for a, copy in saved:
+            np.copyto(a, copy)
+        use_compiled(f"{self.py_func.__name__} raised uncompiled where compiled code gives inf or NaN")
+        return self(*args, **kws)
