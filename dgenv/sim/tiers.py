@@ -39,6 +39,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 
 import numba as nb
@@ -140,7 +141,7 @@ def start_background(command=None) -> bool:
 
 class _State:
     tier = "compiled"               # "python" or "compiled"
-    depth = 0                       # calls from Python into the uncompiled tier now running
+    calls = threading.local()       # .depth: this thread's calls into the uncompiled tier now running
     started = False                 # whether this process started the background compile
     checked = 0.0                   # time.monotonic() of the last look at the marker and lock
     functions: list = []            # the functions in the uncompiled tier
@@ -177,8 +178,6 @@ def use_compiled(reason: str | None = None) -> None:
     compile it causes here). No effect when already compiled."""
     if _State.tier == "compiled":
         return
-    if _State.depth:
-        raise RuntimeError("use_compiled: called from inside an uncompiled kernel call")
     _State.tier = "compiled"
     for d in _State.functions:
         if not d._dgenv_internal:
@@ -206,11 +205,8 @@ def _poll() -> None:
         use_compiled()
         return
     try:
-        running = compile_running()
-    except OSError as exc:          # no usable cache directory: nothing to compile into
-        use_compiled(f"no background compile: {exc}")
-        return
-    if not running:
+        if compile_running():
+            return
         if compiled_here():         # finished between the two looks
             use_compiled()
         elif _State.started:
@@ -221,6 +217,8 @@ def _poll() -> None:
                 print(f"dgenv: first run of this version here: the kernels compile in the background "
                       f"(dgenv warmup, about a minute on two cores, once; log: {cache_path(LOG)}); until "
                       f"then they run uncompiled, slower", file=sys.stderr)
+    except OSError as exc:          # no usable cache directory: nothing to compile into
+        use_compiled(f"no background compile: {exc}")
 
 
 def _arrays(args, out):
@@ -235,25 +233,36 @@ def _arrays(args, out):
 
 class Uncompiled(CPUDispatcher):
     """A compiled function in the uncompiled tier: called from Python, it runs its Python code
-    (see the module docstring). Compiled callers call it compiled, as any numba function."""
+    (see the module docstring). Compiled callers call it compiled, as any numba function.
+
+    A call made while another call of the same thread runs uncompiled is part of that call and
+    runs its Python code directly. Another thread may switch the process meanwhile: the calls
+    still running then call the switched functions compiled, with the same bits."""
+
+    _dgenv_internal = False
 
     def __call__(self, *args, **kws):
-        if _State.depth:
+        calls = _State.calls
+        depth = getattr(calls, "depth", 0)
+        if depth:
             return self.py_func(*args, **kws)
         if _State.tier == "python":
             _poll()
-        if self.__class__ is not Uncompiled:        # switched by the poll
+        elif not self._dgenv_internal:              # e.g. unpickled after the switch
+            self.__class__ = CPUDispatcher
+        if self.__class__ is not Uncompiled:        # switched
             return self(*args, **kws)
-        saved = [(a, a.copy()) for a in _arrays(args, [])] if _State.tier == "python" else []
-        _State.depth += 1
+        rerun = _State.tier == "python" and not self._dgenv_internal
+        saved = [(a, a.copy()) for a in _arrays(args, [])] if rerun else []
+        calls.depth = 1
         try:
             with np.errstate(all="ignore"):
                 return self.py_func(*args, **kws)
         except (ArithmeticError, ValueError):
-            if self._dgenv_internal or _State.tier == "compiled":
+            if not rerun:
                 raise
         finally:
-            _State.depth -= 1
+            calls.depth = 0
         for a, copy in saved:
             np.copyto(a, copy)
         use_compiled(f"{self.py_func.__name__} raised uncompiled where compiled code gives inf or NaN")

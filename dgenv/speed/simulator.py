@@ -110,7 +110,7 @@ def _run_bench(quick, repeat, sizes, stages) -> dict:
     for b in sizes:
         stages.next(f"B = {b}")
         clear = FAULT["t_on"] + np.linspace(0.05, 0.15, b)
-        wall = min(_dgenv_run(case, b, clear=clear)[0] for _ in range(1 if b > 64 else repeat))
+        wall = min(_dgenv_run(case, b, clear=clear)[0] for _ in range(repeat))   # the same estimator for every B
         thr[str(b)] = b * T_END / wall
     out["dgenv"]["throughput_scenario_s_per_s"] = thr
     stages.next("cases")
