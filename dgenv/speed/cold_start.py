@@ -102,7 +102,10 @@ def _wait_for_background(cache: str, since: float) -> float:
                     os.killpg(int(open(pid).read()), signal.SIGKILL)
                 except ProcessLookupError:
                     pass
-            raise RuntimeError(f"bench --cold-start: the background compile in {cache} did not finish")
+            log = os.path.join(cache, tiers.LOG)
+            last = open(log).read().strip().splitlines()[-1:] if os.path.isfile(log) else []
+            raise RuntimeError(f"bench --cold-start: the background compile in {cache} did not finish "
+                               f"(its log ends: {last[0] if last else '(no log)'})")
         time.sleep(0.2)
     return time.perf_counter() - since
 
