@@ -53,18 +53,23 @@ def compile_cases(cases) -> None:
 
 def compile_environments() -> None:
     """The environments' bookkeeping: a v0 and a v1 parallel env and vector env stepped for a few
-    intervals."""
+    intervals with seeded random actions (a new episode where every agent has disconnected)."""
     from .envs import make_parallel
     from .envs.v1 import DGVectorEnvV1
     from .envs.vector import DGVectorEnv
 
     for name in ("ieee37_3mt_v0", "ieee37_3mt_v1"):
         env = make_parallel(name)
+        for i, agent in enumerate(env.possible_agents):
+            env.action_space(agent).seed(i)
         env.reset(seed=0)
         for _ in range(3):
+            if not env.agents:              # every agent disconnected: the episode is over
+                env.reset(seed=1)
             env.step({a: env.action_space(a).sample() for a in env.agents})
     for cls in (DGVectorEnv, DGVectorEnvV1):
         vec = cls("ieee37_3mt", num_envs=2, num_threads=1)
+        vec.action_space.seed(0)
         vec.reset(seed=0)
         for _ in range(3):
             vec.step(vec.action_space.sample())
