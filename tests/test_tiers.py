@@ -221,3 +221,40 @@ def test_long_commands_run_compiled_from_the_start(monkeypatch):
     assert {"reproduce", "bench", "study"} <= cli.LONG_COMMANDS and "simulate" not in cli.LONG_COMMANDS
     cli._compiled_from_the_start()
     assert tiers.tier() == "compiled" and os.environ["DGENV_JIT"] == "inline"
+
+
+@pytest.fixture
+def uncompiled_process(own_cache, monkeypatch):
+    """This process's tier state as a cold process has it, with one uncompiled function."""
+    from numba.core.registry import CPUDispatcher
+
+    monkeypatch.setenv("DGENV_JIT", "auto")
+    fn = numba.njit(lambda x: x + 1.0)
+    monkeypatch.setattr(tiers._State, "tier", "python")
+    monkeypatch.setattr(tiers._State, "functions", [])
+    monkeypatch.setattr(tiers._State, "started", False)
+    monkeypatch.setattr(tiers._State, "checked", time.monotonic())  # no look at the cache on the first call
+    monkeypatch.setattr(tiers, "start_background", lambda: pytest.fail("no background compile here"))
+    tiers.tiered(fn, internal=False)
+    assert type(fn) is tiers.Uncompiled and fn(1.0) == 2.0 and fn.signatures == []
+    return fn, CPUDispatcher
+
+
+def test_the_marker_switches_a_running_process_at_its_next_call(uncompiled_process, monkeypatch):
+    fn, compiled_class = uncompiled_process
+    monkeypatch.setattr(tiers, "compile_running", lambda: True)   # a background compile is running
+    tiers._State.checked = 0.0
+    assert fn(1.0) == 2.0 and tiers.tier() == "python"
+    tiers.write_marker()
+    tiers._State.checked = 0.0
+    assert fn(2.0) == 3.0
+    assert tiers.tier() == "compiled" and type(fn) is compiled_class and len(fn.signatures) == 1
+
+
+def test_a_background_compile_that_stopped_unmarked_makes_the_process_compile(uncompiled_process, capsys):
+    fn, compiled_class = uncompiled_process
+    tiers._State.started = True                   # this process started one; no lock held, no marker
+    tiers._State.checked = 0.0
+    assert fn(1.0) == 2.0
+    assert tiers.tier() == "compiled" and type(fn) is compiled_class
+    assert "stopped unfinished" in capsys.readouterr().err
