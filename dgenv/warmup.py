@@ -8,7 +8,9 @@ initialisation, the serial kernel, the linearisation and, for the cases with env
 thread-pool kernel (``Simulator(parallel=True)``, the default outside the environments); in the
 first process also the environments' bookkeeping (v0 and v1, parallel and vector views). Both
 write to the cache every later process reads (``dgenv.sim.jit``), so a run after it starts warm.
-``scripts/setup.sh`` runs it after installing; with a warm cache it takes a few seconds.
+``scripts/setup.sh`` runs it after installing; with a warm cache it takes a few seconds. A first
+run without it starts it in the background (``dgenv.sim.tiers``), which reads the markers it
+writes: one per part as soon as that part is compiled, and one at the end.
 """
 
 from __future__ import annotations
@@ -29,26 +31,34 @@ take about as long; the first also compiles the environments' bookkeeping. The t
 batched runs use it; a single scenario always runs in the calling thread."""
 
 
-def compile_cases(cases) -> None:
-    """The kernels of each case's model set (``cases``: :data:`PARTS` entries): the system
-    initialised, a few steps of the serial kernel with a fault and a trip, the derivatives at the
-    initial point, the linearisation (``dgenv.smallsignal``), then, where asked, two scenarios on
-    numba's threads (the same compiled scenario body)."""
+def compile_case(name: str):
+    """The serial kernels of case ``name``'s model set: the system initialised, a few steps of the
+    serial kernel with a fault and a trip, the derivatives at the initial point, the linearisation
+    (``dgenv.smallsignal``). Returns the simulator; its kernel is marked compiled
+    (``dgenv.sim.tiers.PART_MARKER``)."""
     from .cases import load_case
+    from .sim import tiers
     from .sim.engine import Simulator
     from .sim.events import Fault, GenSwitch
     from .smallsignal import linearise
 
-    for name, thread_pool in cases:
-        sim = Simulator(load_case(name), batch=2, record="all", parallel=False)
-        net = sim.system.net
-        sim.add_events([Fault(net.bus_ids[1], 0.01, 0.03)], scenarios=[0])
-        sim.add_events([GenSwitch(sim.system.gen_ids[-1], 0.02)], scenarios=[1])
-        linearise(sim, check_equilibrium=False)
-        sim.advance(0.04)
-        sim.derivatives(0)
-        if thread_pool:
-            Simulator(sim.system, batch=2, record="gens", parallel=True).advance(0.02)
+    sim = Simulator(load_case(name), batch=2, record="all", parallel=False)
+    net = sim.system.net
+    sim.add_events([Fault(net.bus_ids[1], 0.01, 0.03)], scenarios=[0])
+    sim.add_events([GenSwitch(sim.system.gen_ids[-1], 0.02)], scenarios=[1])
+    linearise(sim, check_equilibrium=False)
+    sim.advance(0.04)
+    sim.derivatives(0)
+    tiers.write_marker(sim._kernel.__name__.rsplit("._", 1)[1])
+    return sim
+
+
+def compile_thread_pool(sim) -> None:
+    """The thread-pool kernel of ``sim``'s model set (``Simulator(parallel=True)``: two scenarios on
+    numba's threads, the same compiled scenario body)."""
+    from .sim.engine import Simulator
+
+    Simulator(sim.system, batch=2, record="gens", parallel=True).advance(0.02)
 
 
 def compile_environments() -> None:
@@ -76,10 +86,21 @@ def compile_environments() -> None:
 
 
 def run_part(part: str) -> None:
-    """Compile one part (:data:`PARTS`) in this process."""
-    compile_cases(PARTS[part])
-    if part == "environments":
-        compile_environments()
+    """Compile one part (:data:`PARTS`) in this process, in the order that lets a first run
+    waiting for it switch soonest (``dgenv.sim.tiers``): each case's serial kernels, marked as
+    each is done, the environments' bookkeeping right after the first case (marked
+    ``environments``), then the thread-pool kernels."""
+    sims = []
+    for i, (name, thread_pool) in enumerate(PARTS[part]):
+        sims.append((compile_case(name), thread_pool))
+        if part == "environments" and i == 0:
+            from .sim import tiers
+
+            compile_environments()
+            tiers.write_marker("environments")
+    for sim, thread_pool in sims:
+        if thread_pool:
+            compile_thread_pool(sim)
 
 
 def _hold_lock(progress: bool) -> int:

@@ -258,3 +258,20 @@ def test_a_background_compile_that_stopped_unmarked_makes_the_process_compile(un
     assert fn(1.0) == 2.0
     assert tiers.tier() == "compiled" and type(fn) is compiled_class
     assert "stopped unfinished" in capsys.readouterr().err
+
+
+def test_the_parts_a_process_uses_switch_it_before_the_whole_warmup_ends(uncompiled_process, monkeypatch):
+    """Its model set's kernel marked, and the environments' bookkeeping once it has called it:
+    the process switches without waiting for the other parts."""
+    fn, compiled_class = uncompiled_process
+    monkeypatch.setattr(tiers, "compile_running", lambda: True)
+    monkeypatch.setattr(tiers._State, "kernels", {"kernel_0123456789abcdef"})
+    monkeypatch.setattr(tiers._State, "uses_envs", True)
+    tiers.write_marker("kernel_0123456789abcdef")
+    tiers._State.checked = 0.0
+    fn(1.0)
+    assert tiers.tier() == "python"               # the environments are not marked yet
+    tiers.write_marker("environments")
+    tiers._State.checked = 0.0
+    fn(1.0)
+    assert tiers.tier() == "compiled" and type(fn) is compiled_class and not tiers.compiled_here()

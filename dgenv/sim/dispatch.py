@@ -44,7 +44,7 @@ import tempfile
 
 import numba as nb
 
-from . import layout as L
+from . import layout as L, tiers
 from .models import (
     BLOCKS,
     REGISTRY,
@@ -263,6 +263,8 @@ def load_generated(stem: str, text: str, setup=None):
     either), the file goes to a private temporary directory and is compiled afresh by each
     process."""
     key = f"{stem}_{hashlib.sha256(text.encode()).hexdigest()[:16]}"
+    if stem == "kernel":
+        tiers.note_kernel(key)
     modname = f"dgenv.sim._{key}"
     if modname in sys.modules:
         return sys.modules[modname]

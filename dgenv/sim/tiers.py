@@ -9,10 +9,12 @@ the **uncompiled tier**: a Python call into a compiled function runs its Python 
 (``py_func``), and every call it makes to other compiled functions does the same. On its first
 such call the process starts ``dgenv warmup`` in the background (a detached process on the
 other core, under the lock :data:`LOCK`, log in :data:`LOG`); once the warmup writes the marker,
-the next call from Python switches the process to the **compiled tier** for good, loading the
-compiled code from the cache. The switch happens only between calls from Python, never inside
-one, and it changes the class of each function object (``numba``'s ``CPUDispatcher``), so code
-that holds a function keeps working and a compiled process pays nothing for the tiers.
+or has marked the parts this process uses (its model sets' kernels and, if it called them, the
+environments' bookkeeping, :data:`PART_MARKER`), the next call from Python switches the process
+to the **compiled tier** for good, loading the compiled code from the cache. The switch happens
+between calls from Python, and it changes the class of each function object (to ``numba``'s
+``CPUDispatcher``), so code that holds a function keeps working and a compiled process pays
+nothing for the tiers.
 
 Both tiers give the same bits: the kernels use IEEE arithmetic as written (no ``fastmath``),
 Python's ``math`` calls the same C library as numba's compiled code, and where NumPy scalars
@@ -50,6 +52,10 @@ MODES = ("auto", "inline", "python")
 MARKER = "compiled.json"
 """File written (atomically) in the cache directory by ``dgenv warmup`` once every kernel is
 compiled: ``{"schema": 1, "numba": ..., "written": ...}``."""
+PART_MARKER = "compiled-{}.json"
+"""The same for one part of the warmup, written as soon as it is compiled: ``kernel_<hash>`` (a
+model set's kernel, ``dgenv.sim.kernels``, with the system set-up and linearisation that go
+with it) or ``environments`` (the environments' bookkeeping)."""
 MARKER_SCHEMA = 1
 LOCK = "warmup.lock"
 """The lock (``flock``) held by the process that compiles for this cache directory."""
@@ -82,18 +88,37 @@ def cache_path(name: str) -> str:
     return os.path.join(nb.config.CACHE_DIR, name)
 
 
-def compiled_here() -> bool:
-    """Whether the marker of a finished compile exists for this cache directory."""
-    return os.path.isfile(cache_path(MARKER))
+def _marker(part: str | None) -> str:
+    return MARKER if part is None else PART_MARKER.format(part)
 
 
-def write_marker() -> None:
-    """Write :data:`MARKER` atomically (a temporary file renamed over it)."""
+def compiled_here(part: str | None = None) -> bool:
+    """Whether the marker of a finished compile (of ``part``, :data:`PART_MARKER`; None: of
+    everything) exists for this cache directory."""
+    return os.path.isfile(cache_path(_marker(part)))
+
+
+def write_marker(part: str | None = None) -> None:
+    """Write the marker of ``part`` (None: :data:`MARKER`) atomically (a temporary file renamed
+    over it)."""
     os.makedirs(nb.config.CACHE_DIR, exist_ok=True)
-    tmp = cache_path(f".{MARKER}.{os.getpid()}.tmp")
+    name = _marker(part)
+    tmp = cache_path(f".{name}.{os.getpid()}.tmp")
     with open(tmp, "w") as f:
         json.dump({"schema": MARKER_SCHEMA, "numba": nb.__version__, "written": time.time()}, f)
-    os.replace(tmp, cache_path(MARKER))
+    os.replace(tmp, cache_path(name))
+
+
+def note_kernel(key: str) -> None:
+    """Record that this process uses the model-set kernel ``key`` (``kernel_<hash>``)."""
+    _State.kernels.add(key)
+
+
+def _needs_compiled() -> bool:
+    """Whether the parts this process has used so far are marked compiled: its kernels, and the
+    environments' bookkeeping if it called any."""
+    return bool(_State.kernels) and all(compiled_here(k) for k in _State.kernels) and (
+        not _State.uses_envs or compiled_here("environments"))
 
 
 def open_lock() -> int:
@@ -145,6 +170,8 @@ class _State:
     started = False                 # whether this process started the background compile
     checked = 0.0                   # time.monotonic() of the last look at the marker and lock
     functions: list = []            # the functions in the uncompiled tier
+    kernels: set = set()            # the model-set kernels this process has loaded
+    uses_envs = False               # whether it has called the environments' compiled bookkeeping
 
 
 def tier() -> str:
@@ -201,7 +228,7 @@ def _poll() -> None:
     if mode() != "auto" or now - _State.checked < _POLL_S:
         return
     _State.checked = now
-    if compiled_here():
+    if compiled_here() or _needs_compiled():
         use_compiled()
         return
     try:
@@ -247,6 +274,8 @@ class Uncompiled(CPUDispatcher):
         if depth:
             return self.py_func(*args, **kws)
         if _State.tier == "python":
+            if not _State.uses_envs and self.py_func.__module__.startswith("dgenv.envs"):
+                _State.uses_envs = True
             _poll()
         elif not self._dgenv_internal:              # e.g. unpickled after the switch
             self.__class__ = CPUDispatcher
