@@ -37,7 +37,7 @@ def compile_case(name: str):
     (``dgenv.smallsignal``). Returns the simulator; its kernel is marked compiled
     (``dgenv.sim.tiers.PART_MARKER``)."""
     from .cases import load_case
-    from .sim import tiers
+    from .sim import dispatch, tiers
     from .sim.engine import Simulator
     from .sim.events import Fault, GenSwitch
     from .smallsignal import linearise
@@ -49,7 +49,7 @@ def compile_case(name: str):
     linearise(sim, check_equilibrium=False)
     sim.advance(0.04)
     sim.derivatives(0)
-    tiers.write_marker(sim._kernel.__name__.rsplit("._", 1)[1])
+    tiers.write_marker(dispatch.generated_key(sim._kernel))
     return sim
 
 
@@ -94,10 +94,11 @@ def run_part(part: str) -> None:
     for i, (name, thread_pool) in enumerate(PARTS[part]):
         sims.append((compile_case(name), thread_pool))
         if part == "environments" and i == 0:
+            from .envs.core_kernels import COMPILE_PART
             from .sim import tiers
 
             compile_environments()
-            tiers.write_marker("environments")
+            tiers.write_marker(COMPILE_PART)
     for sim, thread_pool in sims:
         if thread_pool:
             compile_thread_pool(sim)
@@ -108,19 +109,17 @@ def _hold_lock(progress: bool) -> int:
     started this one in the background, or taken here, waiting for a compile already running."""
     from .sim import tiers
 
-    fcntl = tiers.fcntl
-    if fcntl is None:                   # pragma: no cover - no file locks (Windows)
+    if tiers.fcntl is None:             # pragma: no cover - no file locks (Windows)
         return -1
     if "DGENV_WARMUP_LOCK_FD" in os.environ:
         return int(os.environ.pop("DGENV_WARMUP_LOCK_FD"))
-    fd = tiers.open_lock()
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
+    fd = tiers.try_lock()
+    if fd is None:
         if progress:
             print(f"dgenv warmup: waiting for the compile already running (log: {tiers.cache_path(tiers.LOG)})",
                   file=sys.stderr)
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        fd = tiers.open_lock()
+        tiers.fcntl.flock(fd, tiers.fcntl.LOCK_EX)
     return fd
 
 

@@ -45,13 +45,14 @@ def test_warmup_compiles_in_two_processes_and_reports_each():
 
     assert tiers.compiled_here()                   # later processes start compiled
     from dgenv.cases import load_case
+    from dgenv.envs.core_kernels import COMPILE_PART
+    from dgenv.sim.dispatch import generated_key
     from dgenv.sim.kernels import for_system
     from dgenv.sim.system import DynamicSystem
 
     for name, _ in PARTS["environments"] + PARTS["other cases"]:    # and a first run switches per part
-        key = for_system(DynamicSystem(load_case(name))).__name__.rsplit("._", 1)[1]
-        assert tiers.compiled_here(key), name
-    assert tiers.compiled_here("environments")
+        assert tiers.compiled_here(generated_key(for_system(DynamicSystem(load_case(name))))), name
+    assert tiers.compiled_here(COMPILE_PART)
 
 
 def test_waiting_for_a_background_compile_that_stopped_unmarked_fails(tmp_path):

@@ -265,8 +265,10 @@ def test_the_parts_a_process_uses_switch_it_before_the_whole_warmup_ends(uncompi
     the process switches without waiting for the other parts."""
     fn, compiled_class = uncompiled_process
     monkeypatch.setattr(tiers, "compile_running", lambda: True)
-    monkeypatch.setattr(tiers._State, "kernels", {"kernel_0123456789abcdef"})
-    monkeypatch.setattr(tiers._State, "uses_envs", True)
+    monkeypatch.setattr(tiers._State, "parts", set())
+    tiers.note_part("kernel_0123456789abcdef")    # as dgenv.sim.kernels does for a set it loads
+    bookkeeping = tiers.tiered(numba.njit(lambda x: x * 2.0), internal=False, part="environments")
+    assert bookkeeping(1.0) == 2.0 and tiers._State.parts == {"kernel_0123456789abcdef", "environments"}
     tiers.write_marker("kernel_0123456789abcdef")
     tiers._State.checked = 0.0
     fn(1.0)

@@ -24,8 +24,12 @@ OBS_CLIP = 10.0      # observations are clipped to [-OBS_CLIP, OBS_CLIP]
 
 V_RUNNING, V_STABLE, V_LOS, V_COLLAPSE, V_DIVERGED, V_ALL_OFF, V_FREQ = 0, 1, 2, 3, 4, 5, 6
 
-_jit = jit
-_jit_internal = jit(internal=True)
+COMPILE_PART = "environments"
+"""The warmup's marker (``dgenv.sim.tiers.PART_MARKER``) for the environments' compiled bookkeeping
+(here and in ``core_v1_kernels``): a first run that calls it switches to compiled code once it is
+written."""
+_jit = jit(part=COMPILE_PART)
+_jit_internal = jit(internal=True, part=COMPILE_PART)
 """For a function called from compiled code only (``dgenv.sim.jit.jit``: no Python or C wrappers)."""
 
 

@@ -13,7 +13,10 @@ import math
 
 import numpy as np
 
-from ..sim.jit import jit as _jit
+from ..sim.jit import jit
+from .core_kernels import COMPILE_PART
+
+_jit = jit(part=COMPILE_PART)
 
 FAM_GOV, FAM_EXC, FAM_MACH = 0, 1, 2
 

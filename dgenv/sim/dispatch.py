@@ -44,7 +44,7 @@ import tempfile
 
 import numba as nb
 
-from . import layout as L, tiers
+from . import layout as L
 from .models import (
     BLOCKS,
     REGISTRY,
@@ -263,8 +263,6 @@ def load_generated(stem: str, text: str, setup=None):
     either), the file goes to a private temporary directory and is compiled afresh by each
     process."""
     key = f"{stem}_{hashlib.sha256(text.encode()).hexdigest()[:16]}"
-    if stem == "kernel":
-        tiers.note_kernel(key)
     modname = f"dgenv.sim._{key}"
     if modname in sys.modules:
         return sys.modules[modname]
@@ -294,6 +292,11 @@ def for_models(models=None):
     written out in one loop), ``speed_guarded``, ``clamp``, ``exponential_rate`` and
     ``EXPONENTIAL_STATE``."""
     return load_generated("device_dispatch", source(models))
+
+
+def generated_key(module) -> str:
+    """``<stem>_<hash>``: the name :func:`load_generated` gave ``module`` (and its file)."""
+    return module.__name__.rsplit("._", 1)[1]
 
 
 compiled = for_models()

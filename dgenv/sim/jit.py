@@ -66,12 +66,13 @@ if tiers.tier() == "compiled" and not os.path.isdir(nb.config.CACHE_DIR):
           f"{nb.config.CACHE_DIR} (about 20 s for one case, once)", file=sys.stderr)
 
 
-def jit(fn=None, *, inline: str = "never", parallel: bool = False, internal: bool = False):
+def jit(fn=None, *, inline: str = "never", parallel: bool = False, internal: bool = False, part: str | None = None):
     """``numba.njit`` with the project's settings. ``internal=True``: a function called from
     compiled code only, compiled without the wrappers that let Python (and C) call it. In the
-    uncompiled tier (``dgenv.sim.tiers``) Python calls run the function's Python code."""
+    uncompiled tier (``dgenv.sim.tiers``) Python calls run the function's Python code; ``part``:
+    the warmup's marker that covers the function (``tiers.PART_MARKER``)."""
     def wrap(f):
         extra = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True} if internal else {}
         compiled = nb.njit(cache=True, error_model="numpy", inline=inline, parallel=parallel, **extra)(f)
-        return tiers.tiered(compiled, internal)
+        return tiers.tiered(compiled, internal, part)
     return wrap(fn) if fn is not None else wrap

@@ -16,7 +16,7 @@ from __future__ import annotations
 import functools
 import inspect
 
-from . import dispatch, kernel
+from . import dispatch, kernel, tiers
 
 _MODELS_LINE = "MODELS = None  # model set of this kernel: None, every registered model; a tuple in a per-set copy"
 _ZIP_LINE = "ZIP_LOADS = True  # whether this kernel solves ZIP loads (False in a per-set copy for a case without)"
@@ -40,7 +40,9 @@ def for_set(models, zip_loads: bool):
 
 @functools.lru_cache(maxsize=None)
 def _module(models: frozenset, zip_loads: bool):
-    return dispatch.load_generated("kernel", source(models, zip_loads))
+    module = dispatch.load_generated("kernel", source(models, zip_loads))
+    tiers.note_part(dispatch.generated_key(module))     # a first run switches once this set is compiled
+    return module
 
 
 def model_set(system) -> tuple:

@@ -55,7 +55,7 @@ compiled: ``{"schema": 1, "numba": ..., "written": ...}``."""
 PART_MARKER = "compiled-{}.json"
 """The same for one part of the warmup, written as soon as it is compiled: ``kernel_<hash>`` (a
 model set's kernel, ``dgenv.sim.kernels``, with the system set-up and linearisation that go
-with it) or ``environments`` (the environments' bookkeeping)."""
+with it) or the name given to ``jit(part=...)`` (the environments' bookkeeping)."""
 MARKER_SCHEMA = 1
 LOCK = "warmup.lock"
 """The lock (``flock``) held by the process that compiles for this cache directory."""
@@ -109,16 +109,15 @@ def write_marker(part: str | None = None) -> None:
     os.replace(tmp, cache_path(name))
 
 
-def note_kernel(key: str) -> None:
-    """Record that this process uses the model-set kernel ``key`` (``kernel_<hash>``)."""
-    _State.kernels.add(key)
+def note_part(part: str) -> None:
+    """Record that this process uses ``part`` (:data:`PART_MARKER`): a model-set kernel it
+    loaded, or the part of a function it called."""
+    _State.parts.add(part)
 
 
 def _needs_compiled() -> bool:
-    """Whether the parts this process has used so far are marked compiled: its kernels, and the
-    environments' bookkeeping if it called any."""
-    return bool(_State.kernels) and all(compiled_here(k) for k in _State.kernels) and (
-        not _State.uses_envs or compiled_here("environments"))
+    """Whether every part this process has used so far is marked compiled."""
+    return bool(_State.parts) and all(compiled_here(p) for p in _State.parts)
 
 
 def open_lock() -> int:
@@ -127,17 +126,26 @@ def open_lock() -> int:
     return os.open(cache_path(LOCK), os.O_RDWR | os.O_CREAT, 0o644)
 
 
-def compile_running() -> bool:
-    """Whether some process holds :data:`LOCK` (a warmup compiling for this cache directory)."""
-    if fcntl is None:
-        return False
+def try_lock() -> int | None:
+    """A descriptor holding :data:`LOCK` (closing it releases the lock), or None when another
+    process holds it."""
     fd = open_lock()
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def compile_running() -> bool:
+    """Whether some process holds :data:`LOCK` (a warmup compiling for this cache directory)."""
+    if fcntl is None:
+        return False
+    fd = try_lock()
+    if fd is None:
         return True
-    finally:
-        os.close(fd)                # closing releases a lock taken on it
+    os.close(fd)
     return False
 
 
@@ -145,11 +153,8 @@ def start_background(command=None) -> bool:
     """Start ``command`` (default: ``python -m dgenv warmup --background``) detached, holding
     :data:`LOCK` for as long as it runs (the descriptor passed in ``DGENV_WARMUP_LOCK_FD``),
     output to :data:`LOG`. Returns False, starting nothing, when another process holds the lock."""
-    fd = open_lock()
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
+    fd = try_lock()
+    if fd is None:
         return False
     command = command or [sys.executable, "-m", "dgenv", "warmup", "--background"]
     env = {**os.environ, "DGENV_JIT": "inline", "DGENV_WARMUP_LOCK_FD": str(fd)}
@@ -170,8 +175,7 @@ class _State:
     started = False                 # whether this process started the background compile
     checked = 0.0                   # time.monotonic() of the last look at the marker and lock
     functions: list = []            # the functions in the uncompiled tier
-    kernels: set = set()            # the model-set kernels this process has loaded
-    uses_envs = False               # whether it has called the environments' compiled bookkeeping
+    parts: set = set()              # the parts (PART_MARKER) this process has used
 
 
 def tier() -> str:
@@ -189,13 +193,15 @@ def begin() -> None:
         _State.tier = "python"
 
 
-def tiered(dispatcher, internal: bool):
+def tiered(dispatcher, internal: bool, part: str | None = None):
     """Register ``dispatcher`` (just made by ``numba.njit``) with the uncompiled tier while the
     process is in it; a function ``internal`` to compiled code stays uncompiled when called
-    from Python even after the switch (compiled, it has no wrapper that Python could call)."""
+    from Python even after the switch (compiled, it has no wrapper that Python could call).
+    Calling it from Python records ``part`` (the warmup's marker that covers it) as used."""
     if _State.tier == "python":
         dispatcher.__class__ = Uncompiled
         dispatcher._dgenv_internal = internal
+        dispatcher._dgenv_part = part
         _State.functions.append(dispatcher)
     return dispatcher
 
@@ -267,6 +273,7 @@ class Uncompiled(CPUDispatcher):
     still running then call the switched functions compiled, with the same bits."""
 
     _dgenv_internal = False
+    _dgenv_part = None
 
     def __call__(self, *args, **kws):
         calls = _State.calls
@@ -274,8 +281,8 @@ class Uncompiled(CPUDispatcher):
         if depth:
             return self.py_func(*args, **kws)
         if _State.tier == "python":
-            if not _State.uses_envs and self.py_func.__module__.startswith("dgenv.envs"):
-                _State.uses_envs = True
+            if self._dgenv_part is not None:
+                _State.parts.add(self._dgenv_part)
             _poll()
         elif not self._dgenv_internal:              # e.g. unpickled after the switch
             self.__class__ = CPUDispatcher

@@ -91,15 +91,16 @@ def _wait_for_background(cache: str, since: float) -> float:
 
     from ..sim import tiers
 
-    marker, pid = os.path.join(cache, tiers.MARKER), os.path.join(cache, tiers.PID)
+    marker, pid_file = os.path.join(cache, tiers.MARKER), os.path.join(cache, tiers.PID)
     deadline = time.perf_counter() + BACKGROUND_TIMEOUT_S
     while not os.path.isfile(marker):
-        if not os.path.isfile(pid) or time.perf_counter() > deadline or not _alive(int(open(pid).read())):
-            if os.path.isfile(marker):
+        pid = int(open(pid_file).read()) if os.path.isfile(pid_file) else None
+        if pid is None or not _alive(pid) or time.perf_counter() > deadline:
+            if os.path.isfile(marker):              # finished between the two looks
                 break
-            if os.path.isfile(pid):
+            if pid is not None:
                 try:
-                    os.killpg(int(open(pid).read()), signal.SIGKILL)
+                    os.killpg(pid, signal.SIGKILL)
                 except ProcessLookupError:
                     pass
             log = os.path.join(cache, tiers.LOG)
