@@ -120,3 +120,22 @@ def test_thread_pool_and_serial_kernels_share_the_scenario_body(tmp_path):
                          env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")})
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["1", "1"]
+
+
+def test_an_internal_function_may_not_allocate():
+    """``jit(internal=True)`` compiles without reference counting (``dgenv.sim.jit``): a function
+    that allocates an array cannot be compiled so, and says so when its caller compiles."""
+    import numba
+
+    from dgenv.sim.jit import jit
+
+    @jit(internal=True)
+    def scratch(n):
+        return np.zeros(n)
+
+    @jit
+    def first_of_scratch(n):
+        return scratch(n)[0]
+
+    with pytest.raises(numba.core.errors.TypingError, match="zeros"):
+        first_of_scratch(3)

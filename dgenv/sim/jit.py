@@ -21,6 +21,16 @@ The cache therefore lives in a directory named after a hash of every simulator s
 (``$NUMBA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/dgenv-numba/<hash>`` or ``~/.cache/...``);
 the environments' compiled bookkeeping is cached there too. When that directory does not exist
 yet, importing this module says on stderr that the kernels are being compiled.
+
+Functions called only from compiled code (``internal=True``) are compiled without numba's
+reference counting (``_nrt=False``): they allocate nothing, and every array they get lives in
+the caller. With it, each array argument and each view (``x[b]``, ``w[0]``) cost an atomic
+increment and decrement of its parent's count: 40 % of the batched kernel's time on one thread,
+and worse on two, whose threads increment the same parents' counts. Without it the batched
+simulator ran 1.6-1.8 times faster (B = 1024 on two threads: 8,500 against 4,800 scenario-s/s,
+``ieee37_3mt`` without prime movers, 2026-12-21, load about 1), with the same bits
+(``tests/test_sim_fingerprint.py``). A function that needs to allocate fails to compile
+internal, so the rule cannot be broken silently.
 """
 
 import hashlib
@@ -68,11 +78,12 @@ if tiers.tier() == "compiled" and not os.path.isdir(nb.config.CACHE_DIR):
 
 def jit(fn=None, *, inline: str = "never", parallel: bool = False, internal: bool = False, part: str | None = None):
     """``numba.njit`` with the project's settings. ``internal=True``: a function called from
-    compiled code only, compiled without the wrappers that let Python (and C) call it. In the
+    compiled code only, compiled without the wrappers that let Python (and C) call it and
+    without reference counting (it may not allocate arrays: see the module docstring). In the
     uncompiled tier (``dgenv.sim.tiers``) Python calls run the function's Python code; ``part``:
     the warmup's marker that covers the function (``tiers.PART_MARKER``)."""
     def wrap(f):
-        extra = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True} if internal else {}
+        extra = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True, "_nrt": False} if internal else {}
         compiled = nb.njit(cache=True, error_model="numpy", inline=inline, parallel=parallel, **extra)(f)
         return tiers.tiered(compiled, internal, part)
     return wrap(fn) if fn is not None else wrap
