@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .blas import one_thread
 from .network import Network
 
 
@@ -37,6 +38,7 @@ class PowerFlowResult:
         return float(np.angle(self.v[self.bus_ids.index(bus)]))
 
 
+@one_thread
 def solve_power_flow(case, net: Network | None = None, tol: float = 1e-10, max_iter: int = 30) -> PowerFlowResult:
     """Solve the power flow of ``case``; raise :class:`PowerFlowError` if it diverges, and a
     ValueError naming the buses that no in-service line connects to the slack bus."""

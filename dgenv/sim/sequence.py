@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import layout as L
+from .blas import one_thread
 
 FAULT_CODES = {0: "three-phase to ground", 1: "line to ground", 2: "line-line to ground", 3: "line to line"}
 
@@ -67,6 +68,7 @@ def _thevenin(y: np.ndarray, grounded_nodes: np.ndarray, k: int) -> complex:
     return complex(z[pos])
 
 
+@one_thread
 def sequence_impedances(system, cond, bus_i: int) -> tuple:
     """``(Z2, Z0)`` at bus index ``bus_i`` for the network condition ``cond`` (system base pu)."""
     net, case = system.net, system.case

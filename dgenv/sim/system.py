@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import layout as L
+from .blas import one_thread
 from .models import REGISTRY, by_family, by_group, module
 from .models.loads import load_weights
 from .network import Network
@@ -274,6 +275,7 @@ class DynamicSystem:
         (a condition's ``line_on``), memoised with the topology; do not modify the array."""
         return self._topology(line_on)[1]
 
+    @one_thread
     def reduce(self, cond: Condition):
         """``(Zred, Vc, Zout, Vcout, gen_on, zip_scale)`` of a condition."""
         net = self.net
