@@ -184,6 +184,31 @@ def test_a_disconnected_machine_running_up_does_not_stop_the_scenario(cases):
     assert np.nanmax(np.abs(tr.omega[1, :, :2] - 1.0)) < 1e-6            # undisturbed twin
 
 
+def test_thread_count_does_not_change_results_and_is_restored(cases):
+    """``Simulator(num_threads=...)``: the thread-pool kernel on 1, every and numba's current
+    count of threads gives the same bits, and leaves numba's thread count as it found it."""
+    import numba
+
+    case = cases("ieee37_3mt")
+    top = numba.config.NUMBA_NUM_THREADS
+    before = numba.get_num_threads()
+    runs = []
+    for n in (1, top, None):
+        sim = Simulator(case, batch=5, record="gens", num_threads=n)
+        for b, dur in enumerate((0.05, 0.08, 0.11, 0.14, 0.30)):
+            sim.add_events(line_fault(sim.system.net, 4, 5, 0.2, 0.2 + dur, "trip"), scenarios=[b])
+        tr = sim.run(1.0)
+        assert numba.get_num_threads() == before
+        runs.append((tr.delta, tr.omega, tr.vt, sim.x.copy(), sim.j_speed.copy(), sim.status.copy()))
+    for other in runs[1:]:
+        for a, b in zip(runs[0], other):
+            assert np.array_equal(a, b, equal_nan=True)
+    assert not np.array_equal(runs[0][0][0], runs[0][0][3])     # the scenarios differ
+    for bad in (0, top + 1, 1.5, "2"):
+        with pytest.raises(ValueError, match="num_threads"):
+            Simulator(case, batch=2, num_threads=bad)
+
+
 def test_bad_inputs_raise_clear_errors(cases):
     case = cases("ieee37_3mt")
     sim = Simulator(case)

@@ -15,7 +15,6 @@ observations, rewards and episode ends. The physics stays in ``dgenv.sim``.
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -222,7 +221,7 @@ class _Pool:
         record = "all" if core.record_all else "gens"
         self.system = system                # point 0 (every point shares its buses, lines and machines)
         self.sim = Simulator(system, batch=core.n, dt=dt, record=record, record_every=every,
-                             parallel=cfg.num_threads > 1)
+                             parallel=cfg.num_threads > 1, num_threads=cfg.num_threads)
         self.sim.park(None)
         self.active = np.zeros(core.n, dtype=bool)     # slots running in this Simulator
         self.points = {}                    # operating point key -> index in the Simulator
@@ -310,22 +309,6 @@ class _SimEntry:
 
     def tables(self, bs):
         return self.pool.tables(bs)
-
-
-class _threads:
-    """Run numba's parallel kernel with ``n`` threads inside the block (then restore)."""
-
-    def __init__(self, n: int):
-        self.n = n
-
-    def __enter__(self):
-        self.prev = numba.get_num_threads()
-        if self.prev != self.n:
-            numba.set_num_threads(self.n)
-
-    def __exit__(self, *exc):
-        if self.prev != self.n:
-            numba.set_num_threads(self.prev)
 
 
 @dataclass
@@ -722,27 +705,26 @@ class EpisodeCore:
         verdict = np.zeros(n, dtype=np.int64)
         done = self.done.copy()
         ms = self.machine_slots
-        with _threads(cfg.num_threads) if cfg.num_threads > 1 else contextlib.nullcontext():
-            for pool, bs, members in pools:
-                tr = pool.sim.advance(cfg.control_interval, keep=False)
-                sim = pool.sim
-                pool.ensure(bs)
-                stopped = (sim.status != ST_OK) & (sim.status != ST_PARKED)
-                kernels.post_step(bs, (tr.vt, tr.omega, tr.pe, tr.qe, tr.delta),
-                                  (sim.j_speed, stopped, sim._cur, pool.lab, pool.lab_inf),
-                                  (ms, self.connected, disc, live, self.j_prev, self.j_lca, self.win, self.under,
-                                   self.over, self.collapse_t, self.freq_t, self.angle, self.sep_deg, self.steps,
-                                   self.alive), _ENVELOPE, self._settings,
-                                  (reward, term, trunc, outside, verdict, done))
-                for e, ebs in members:
-                    self._after_advance(e, ebs, tr)
-                if self.record_all:
-                    vb = tr.vphasor[bs, -1]
-                    ok = np.all(np.isfinite(vb), axis=1)
-                    self.vbus[bs[ok]] = vb[ok]
-                    om = tr.omega[bs, -1]
-                    ok = np.all(np.isfinite(om), axis=1)
-                    self.omega_all[bs[ok]] = om[ok]
+        for pool, bs, members in pools:
+            tr = pool.sim.advance(cfg.control_interval, keep=False)
+            sim = pool.sim
+            pool.ensure(bs)
+            stopped = (sim.status != ST_OK) & (sim.status != ST_PARKED)
+            kernels.post_step(bs, (tr.vt, tr.omega, tr.pe, tr.qe, tr.delta),
+                              (sim.j_speed, stopped, sim._cur, pool.lab, pool.lab_inf),
+                              (ms, self.connected, disc, live, self.j_prev, self.j_lca, self.win, self.under,
+                               self.over, self.collapse_t, self.freq_t, self.angle, self.sep_deg, self.steps,
+                               self.alive), _ENVELOPE, self._settings,
+                              (reward, term, trunc, outside, verdict, done))
+            for e, ebs in members:
+                self._after_advance(e, ebs, tr)
+            if self.record_all:
+                vb = tr.vphasor[bs, -1]
+                ok = np.all(np.isfinite(vb), axis=1)
+                self.vbus[bs[ok]] = vb[ok]
+                om = tr.omega[bs, -1]
+                ok = np.all(np.isfinite(om), axis=1)
+                self.omega_all[bs[ok]] = om[ok]
         self.done[sel] = done[sel]
         for b in np.flatnonzero(verdict):
             self.verdict[b] = _VERDICTS[verdict[b]]

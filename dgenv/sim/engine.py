@@ -35,6 +35,7 @@ import bisect
 import os
 from typing import Iterable
 
+import numba
 import numpy as np
 
 from . import layout as L, tiers
@@ -253,6 +254,23 @@ def _structure_difference(a: DynamicSystem, b: DynamicSystem):
     return None
 
 
+class _threads:
+    """numba's thread count set to ``n`` inside the block and restored after it (``n`` None or 1:
+    unchanged; a serial kernel does not use the pool)."""
+
+    def __init__(self, n):
+        self.n = n if n is not None and n > 1 else None
+
+    def __enter__(self):
+        self.prev = numba.get_num_threads()
+        if self.n is not None and self.prev != self.n:
+            numba.set_num_threads(self.n)
+
+    def __exit__(self, *exc):
+        if self.n is not None and self.prev != self.n:
+            numba.set_num_threads(self.prev)
+
+
 class Simulator:
     """Batched transient-stability simulation of one case.
 
@@ -274,10 +292,16 @@ class Simulator:
         True: scenarios run on numba's thread pool (``kernel.run_batch``); False: one after the
         other in the calling thread (``run_serial``; same results, less overhead per call). A
         single scenario (``batch=1``) always runs in the calling thread.
+    num_threads : int or None
+        Threads of the thread-pool kernel, at most ``numba.config.NUMBA_NUM_THREADS`` (the
+        cores numba found); None: numba's current count (every core, unless the process chose
+        fewer with ``numba.set_num_threads``). Set for each call and restored after it; 1 runs
+        in the calling thread. The results do not depend on it (``tests/test_engine.py``).
     """
 
     def __init__(self, case, batch: int = 1, dt=None, record: str = "all",
-                 record_every: int = 1, omega_limit: float = 0.5, parallel: bool = True):
+                 record_every: int = 1, omega_limit: float = 0.5, parallel: bool = True,
+                 num_threads: int | None = None):
         self.system = case if isinstance(case, DynamicSystem) else DynamicSystem(case)
         sys_ = self.system
         if dt is None:
@@ -296,9 +320,15 @@ class Simulator:
             raise ValueError(f"record_every: must be a positive integer, got {record_every!r}")
         self.batch, self.dt, self.record, self.record_every = batch, float(dt), record, record_every
         self.omega_limit = float(omega_limit)
+        top = numba.config.NUMBA_NUM_THREADS
+        if num_threads is not None and not (isinstance(num_threads, int) and 1 <= num_threads <= top):
+            raise ValueError(f"num_threads: must be None or an integer in [1, {top}] (numba's threads), "
+                             f"got {num_threads!r}")
         self._kernel = for_system(sys_)      # compiled for the models of this case (dgenv.sim.kernels)
         # one scenario runs in the calling thread whatever ``parallel`` says: a pool has nothing to share
-        self._run = self._kernel.run_batch if parallel and batch > 1 else self._kernel.run_serial
+        pooled = parallel and batch > 1 and num_threads != 1
+        self._run = self._kernel.run_batch if pooled else self._kernel.run_serial
+        self.num_threads = num_threads if pooled else 1
         rep = lambda a: np.repeat(a[None], batch, axis=0).copy()  # noqa: E731
         self.mach, self.exc, self.pss, self.gov = rep(sys_.mach), rep(sys_.exc), rep(sys_.pss), rep(sys_.gov)
         self.x = rep(sys_.x0)
@@ -724,9 +754,10 @@ class Simulator:
         rb = np.empty((self.batch, nrec, nb_ if self.record == "all" else 0), dtype=np.complex128)
         sys_ = self.system
         clock = (step0, self.dt, nsteps, self.record_every, float(sys_.zip_vmin), self.omega_limit)
-        self._run(clock, (self.x, self.mach, self.exc, self.pss, self.gov, self._cur), (sw_t, sw_s, nsw),
-                  (zp, vcp, zop, vcop, gonp, zsp, zsip, zspp), (rd, ro, rv, rp, rq, rb),
-                  (self.j_speed, self.status, self.t_stop), self._work)
+        with _threads(self.num_threads):
+            self._run(clock, (self.x, self.mach, self.exc, self.pss, self.gov, self._cur), (sw_t, sw_s, nsw),
+                      (zp, vcp, zop, vcop, gonp, zsp, zsip, zspp), (rd, ro, rv, rp, rq, rb),
+                      (self.j_speed, self.status, self.t_stop), self._work)
         self._step = step0 + nsteps
         times = (step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt
         chunk = Trajectory(sys_, times, rd, ro, rv, rp, rq, rb if self.record == "all" else None)
