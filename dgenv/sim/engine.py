@@ -262,12 +262,13 @@ class _threads:
         self.n = n if n is not None and n > 1 else None
 
     def __enter__(self):
-        self.prev = numba.get_num_threads()
-        if self.n is not None and self.prev != self.n:
+        # asked only for a pooled call: asking starts numba's thread pool
+        self.prev = numba.get_num_threads() if self.n is not None else None
+        if self.prev != self.n:
             numba.set_num_threads(self.n)
 
     def __exit__(self, *exc):
-        if self.n is not None and self.prev != self.n:
+        if self.prev != self.n:
             numba.set_num_threads(self.prev)
 
 
