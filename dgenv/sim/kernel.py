@@ -350,8 +350,25 @@ def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, n
     _clamp(x, ep, gp)
 
 
+_DBL_MAX = 1.7976931348623157e308
+
+
 @jit(internal=True)
 def _status(x, mp, gon, omega_limit):
+    """The scenario's status after a step: the first slot (in slot order) with a non-finite
+    state or a guarded speed outside ``1 +- omega_limit`` decides it. The common case, every
+    state finite, is found by a count without branches, which LLVM vectorises (a branch per
+    state: 237-254 ns per RK4 stage of the serial kernel against 229-234 ns, ``ieee37_3mt``
+    without prime movers, 2026-12-21); only then is the order looked at."""
+    bad = 0
+    for g in range(x.shape[0]):
+        for k in range(x.shape[1]):
+            bad += not abs(x[g, k]) <= _DBL_MAX          # NaN and +-inf fail the comparison
+    if bad == 0:
+        for g in range(x.shape[0]):
+            if D.speed_guarded(mp, g) and gon[g] > 0.0 and abs(x[g, L.X_OMEGA] - 1.0) > omega_limit:
+                return ST_OVERSPEED
+        return ST_OK
     for g in range(x.shape[0]):
         for k in range(x.shape[1]):
             if not math.isfinite(x[g, k]):
