@@ -61,14 +61,20 @@ def compile_thread_pool(sim) -> None:
     Simulator(sim.system, batch=2, record="gens", parallel=True).advance(0.02)
 
 
-def compile_environments() -> None:
-    """The environments' bookkeeping: a v0 and a v1 parallel env and vector env stepped for a few
-    intervals with seeded random actions (a new episode where every agent has disconnected)."""
+ENVIRONMENTS_CASE = "ieee37_3mt"
+"""The case whose environments :func:`compile_environments` steps by default."""
+
+
+def compile_environments(case: str = ENVIRONMENTS_CASE) -> None:
+    """The environments' bookkeeping: a v0 and a v1 parallel env and vector env of ``case``
+    stepped for a few intervals with seeded random actions (a new episode where every agent has
+    disconnected)."""
     from .envs import make_parallel
+    from .envs.defaults import ENVS, ENVS_V1
     from .envs.v1 import DGVectorEnvV1
     from .envs.vector import DGVectorEnv
 
-    for name in ("ieee37_3mt_v0", "ieee37_3mt_v1"):
+    for name in (ENVS[case].name, ENVS_V1[case].name):
         env = make_parallel(name)
         for i, agent in enumerate(env.possible_agents):
             env.action_space(agent).seed(i)
@@ -78,27 +84,55 @@ def compile_environments() -> None:
                 env.reset(seed=1)
             env.step({a: env.action_space(a).sample() for a in env.agents})
     for cls in (DGVectorEnv, DGVectorEnvV1):
-        vec = cls("ieee37_3mt", num_envs=2, num_threads=1)
+        vec = cls(case, num_envs=2, num_threads=1)
         vec.action_space.seed(0)
         vec.reset(seed=0)
         for _ in range(3):
             vec.step(vec.action_space.sample())
 
 
+def kernel_part(name: str) -> str:
+    """The marker name (``dgenv.sim.tiers.PART_MARKER``) of shipped case ``name``'s model-set
+    kernel (the kernel module is made, not compiled)."""
+    from .cases import load_case
+    from .sim import dispatch, kernels
+    from .sim.system import DynamicSystem
+
+    return dispatch.generated_key(kernels.for_system(DynamicSystem(load_case(name))))
+
+
+def first_used(cases, used, part_of=kernel_part) -> tuple:
+    """``cases`` (``(name, thread_pool)`` pairs) with those whose kernel a waiting first run has
+    used (``used``: its part names, ``dgenv.sim.tiers.FIRST_VARIABLE``) first, each group in its
+    own order."""
+    if not used:
+        return tuple(cases)
+    mine = [c for c in cases if part_of(c[0]) in used]
+    return tuple(mine + [c for c in cases if c not in mine])
+
+
 def run_part(part: str) -> None:
     """Compile one part (:data:`PARTS`) in this process, in the order that lets a first run
     waiting for it switch soonest (``dgenv.sim.tiers``): each case's serial kernels, marked as
-    each is done, the environments' bookkeeping right after the first case (marked
-    ``environments``), then the thread-pool kernels."""
+    each is done, those of the kernels the waiting run uses first (:func:`first_used`), the
+    environments' bookkeeping right after the first case with that case's environments (marked
+    ``environments``; those of :data:`ENVIRONMENTS_CASE` after the other cases when the first was
+    another), then the thread-pool kernels."""
+    from .sim import tiers
+
+    used = set(filter(None, os.environ.get(tiers.FIRST_VARIABLE, "").split(",")))
     sims = []
-    for i, (name, thread_pool) in enumerate(PARTS[part]):
+    first = ENVIRONMENTS_CASE
+    for i, (name, thread_pool) in enumerate(first_used(PARTS[part], used)):
         sims.append((compile_case(name), thread_pool))
         if part == "environments" and i == 0:
             from .envs.core_kernels import COMPILE_PART
-            from .sim import tiers
 
-            compile_environments()
+            first = name
+            compile_environments(name)
             tiers.write_marker(COMPILE_PART)
+    if first != ENVIRONMENTS_CASE:
+        compile_environments()
     for sim, thread_pool in sims:
         if thread_pool:
             compile_thread_pool(sim)

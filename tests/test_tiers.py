@@ -194,6 +194,26 @@ def test_the_lock_admits_one_background_compile_and_the_marker_is_versioned(own_
     assert [p.name for p in own_cache.iterdir() if p.name.endswith(".tmp")] == []
 
 
+def test_the_background_warmup_compiles_the_waiting_process_s_kernels_first(own_cache, monkeypatch):
+    """The parts a first run has used go to its background warmup (``tiers.FIRST_VARIABLE``),
+    which puts the cases of those kernels first in each of its processes."""
+    from dgenv import warmup
+
+    monkeypatch.setattr(tiers._State, "parts", {"kernel_00000000000000bb", "environments"})
+    probe = [sys.executable, "-c", f"import os; print(os.environ[{tiers.FIRST_VARIABLE!r}])"]
+    assert tiers.start_background(probe)
+    deadline = time.monotonic() + 30
+    while tiers.compile_running() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert (own_cache / tiers.LOG).read_text().strip() == "environments,kernel_00000000000000bb"
+    cases = (("a", True), ("b", False), ("c", True))
+    part_of = {"a": "kernel_00000000000000aa", "b": "kernel_00000000000000bb", "c": "kernel_00000000000000bb"}.get
+    assert warmup.first_used(cases, {"kernel_00000000000000bb", "environments"}, part_of) == (
+        ("b", False), ("c", True), ("a", True))
+    assert warmup.first_used(cases, set(), part_of) == cases
+    assert warmup.kernel_part("ieee37_2mt") == warmup.kernel_part("ieee37_3mt") != warmup.kernel_part("aens")
+
+
 def test_a_long_run_switches_to_the_compiled_tier(monkeypatch):
     monkeypatch.setenv("DGENV_JIT", "auto")
     monkeypatch.setattr(tiers._State, "tier", "python")

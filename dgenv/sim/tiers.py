@@ -68,6 +68,9 @@ PYTHON_TIER_MAX_STEPS = 20_000
 tier rather than run uncompiled (20,000 steps: about 20 s uncompiled on the development
 machine, about the compile time of one case)."""
 _POLL_S = 1.0                       # the marker and the lock are looked at most once a second
+FIRST_VARIABLE = "DGENV_WARMUP_FIRST"
+"""The environment variable in which a first run hands its background warmup the parts it has
+used so far (:data:`PART_MARKER` names, comma-separated): the warmup compiles their cases first."""
 
 try:
     import fcntl
@@ -157,7 +160,8 @@ def start_background(command=None) -> bool:
     if fd is None:
         return False
     command = command or [sys.executable, "-m", "dgenv", "warmup", "--background"]
-    env = {**os.environ, "DGENV_JIT": "inline", "DGENV_WARMUP_LOCK_FD": str(fd)}
+    env = {**os.environ, "DGENV_JIT": "inline", "DGENV_WARMUP_LOCK_FD": str(fd),
+           FIRST_VARIABLE: ",".join(sorted(_State.parts))}
     try:
         with open(cache_path(LOG), "w") as log:
             child = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=log, stderr=log, env=env,
