@@ -221,7 +221,7 @@ class _Pool:
         record = "all" if core.record_all else "gens"
         self.system = system                # point 0 (every point shares its buses, lines and machines)
         self.sim = Simulator(system, batch=core.n, dt=dt, record=record, record_every=every,
-                             parallel=cfg.num_threads > 1, num_threads=cfg.num_threads)
+                             num_threads=cfg.num_threads)
         self.sim.park(None)
         self.active = np.zeros(core.n, dtype=bool)     # slots running in this Simulator
         self.points = {}                    # operating point key -> index in the Simulator

@@ -353,6 +353,12 @@ def _rk4(x, h, mp, ep, pp, gp, z, vc, gon, zsi, zsp, zscale, vmin, w, iinj, v, n
 _DBL_MAX = 1.7976931348623157e308
 
 
+@jit(inline="always")
+def _overspeed(x, mp, gon, g, omega_limit):
+    """Whether slot ``g`` is a connected, speed-guarded machine outside ``1 +- omega_limit``."""
+    return D.speed_guarded(mp, g) and gon[g] > 0.0 and abs(x[g, L.X_OMEGA] - 1.0) > omega_limit
+
+
 @jit(internal=True)
 def _status(x, mp, gon, omega_limit):
     """The scenario's status after a step: the first slot (in slot order) with a non-finite
@@ -364,16 +370,12 @@ def _status(x, mp, gon, omega_limit):
     for g in range(x.shape[0]):
         for k in range(x.shape[1]):
             bad += not abs(x[g, k]) <= _DBL_MAX          # NaN and +-inf fail the comparison
-    if bad == 0:
-        for g in range(x.shape[0]):
-            if D.speed_guarded(mp, g) and gon[g] > 0.0 and abs(x[g, L.X_OMEGA] - 1.0) > omega_limit:
-                return ST_OVERSPEED
-        return ST_OK
     for g in range(x.shape[0]):
-        for k in range(x.shape[1]):
-            if not math.isfinite(x[g, k]):
-                return ST_NONFINITE
-        if D.speed_guarded(mp, g) and gon[g] > 0.0 and abs(x[g, L.X_OMEGA] - 1.0) > omega_limit:
+        if bad:
+            for k in range(x.shape[1]):
+                if not math.isfinite(x[g, k]):
+                    return ST_NONFINITE
+        if _overspeed(x, mp, gon, g, omega_limit):
             return ST_OVERSPEED
     return ST_OK
 
