@@ -396,4 +396,7 @@ def test_add_point_refuses_another_case_and_reset_a_point_it_lacks(cases):
         sim.add_point(cases("ieee37_3mt"))
     with pytest.raises(ValueError, match=r"point must be an operating point index in \[0, 1\)"):
         sim.reset([0], point=1)
+    for bad in ([0, 0, 0], 0.0, [-1, 0]):       # a count that fits neither one nor one per scenario; a float
+        with pytest.raises(ValueError, match=r"point must be .* one per scenario, got"):
+            sim.reset([0, 1], point=bad)
     assert sim.point.tolist() == [0, 0]

@@ -356,6 +356,7 @@ class Simulator:
         self._cur = np.full(batch, self._k0[0], dtype=np.int64)
         self._cond_k = [int(self._cur[0])] * batch     # pool id of self._cond[b]
         self._pending = [[] for _ in range(batch)]
+        self._due = np.full(batch, np.inf)   # time of each scenario's first pending action, s (inf: none)
         self._chunks = []
         self._last = None
         self._no_switch = None
@@ -424,6 +425,11 @@ class Simulator:
             if scenarios:
                 self._check_range(scenarios)
             return scenarios
+        if isinstance(scenarios, np.ndarray) and scenarios.dtype == np.int64 and scenarios.ndim == 1:
+            out = scenarios.tolist()
+            if out:
+                self._check_range(out)
+            return out
         return self._scenarios(scenarios).tolist()
 
     def _check_range(self, vals) -> None:
@@ -474,7 +480,7 @@ class Simulator:
             for action in key[1]:
                 probe = self._transition(probe, action)
             self._validated.add(key)
-        pending = self._pending                  # one list object per scenario: extended in place
+        pending, due = self._pending, self._due  # one list object per scenario: extended in place
         t_first = acts[0][0]
         single = acts[0] if len(acts) == 1 else None
         for b in targets:
@@ -486,6 +492,7 @@ class Simulator:
             else:
                 pend.extend(acts)
                 pend.sort(key=_time_of)                       # stable: earlier-queued first at ties
+            due[b] = pend[0][0]
 
     def set_param(self, model: str, idx, field: str, values, scenarios=None) -> None:
         """Set a controller parameter (``IEEEST.KS``, ``LFPI.kp``, ``SEXS.K`` ...) per scenario."""
@@ -598,11 +605,7 @@ class Simulator:
         if point is None:
             pt = self._point[b]
         else:
-            pt = np.array(np.broadcast_to(np.asarray(point), b.shape), dtype=np.int64)
-            if not np.issubdtype(np.asarray(point).dtype, np.integer) or (pt.size and (
-                    pt.min() < 0 or pt.max() >= len(self._systems))):
-                raise ValueError(f"reset: point must be an operating point index in [0, {len(self._systems)}) "
-                                 f"(add_point), got {point!r}")
+            pt = self._points_for(b, point)
             self._point[b] = pt
         x0, mach0, exc0, pss0, gov0 = self._point_rows
         # the ZIP solution starts afresh too (its scratch zeroed): same episode, same bits
@@ -613,10 +616,31 @@ class Simulator:
             self._cond[i] = c0[p]
             self._cond_k[i] = k0[p]
             self._pending[i] = []
+        self._due[b] = np.inf
         if scenarios is None:
             self._step = 0
             self._chunks = []
             self._record_now()
+
+    def _points_for(self, b: np.ndarray, point) -> np.ndarray:
+        """``point`` (an int, or one per scenario of ``b``) as a checked int64 array of ``b``'s shape."""
+        given = np.asarray(point)
+        pt = None
+        if given.dtype == np.int64 and given.shape == b.shape:
+            pt = given.copy()
+        elif np.issubdtype(given.dtype, np.integer):
+            try:
+                pt = np.array(np.broadcast_to(given, b.shape), dtype=np.int64)
+            except ValueError:
+                pass
+        if pt is not None and pt.size:
+            vals = pt.tolist() if pt.size <= 16 else (int(pt.min()), int(pt.max()))    # small: no ufunc
+            if min(vals) < 0 or max(vals) >= len(self._systems):
+                pt = None
+        if pt is None:
+            raise ValueError(f"reset: point must be an operating point index in [0, {len(self._systems)}) "
+                             f"(add_point), one or one per scenario, got {point!r}")
+        return pt
 
     def park(self, scenarios) -> None:
         """Stop integrating the given scenarios until they are ``reset`` (status ``ST_PARKED``).
@@ -674,11 +698,10 @@ class Simulator:
         """Take every scenario's pending actions up to ``t1`` s: the switching arrays
         ``(sw_t, sw_s, nsw)`` of the kernel (times and pool states, per scenario)."""
         lim = t1 + 1e-9
-        pending, cond_k, trans = self._pending, self._cond_k, self._trans
+        pending, cond_k, trans, due = self._pending, self._cond_k, self._trans, self._due
         rows, cols, times, states, who, count = [], [], [], [], [], []
-        for b, pend in enumerate(pending):
-            if not pend or pend[0][0] > lim:          # pending lists are sorted by time
-                continue
+        for b in np.flatnonzero(due <= lim).tolist():   # pending lists are sorted by time
+            pend = pending[b]
             k = cond_k[b]
             n = c = 0
             last = -np.inf
@@ -698,6 +721,7 @@ class Simulator:
                     c += 1
                     last = t
             pending[b] = pend[n:] if n < len(pend) else []
+            due[b] = pend[n][0] if n < len(pend) else np.inf
             who.append(b)
             count.append(c)
             cond_k[b] = k
