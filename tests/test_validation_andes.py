@@ -108,3 +108,36 @@ def test_zip_loads_match_andes_without_fault():
     err = res["errors"]
     assert res["angle_swing_deg"] > 2.0
     assert err["angle_deg"] < 1.0 and err["speed_pu"] < 1e-4 and err["vbus_pu"] < 0.01, err
+
+
+def test_simulator_bench_pairs_each_ratio_with_its_own_runs():
+    """``dgenv bench`` (quick): the ratios are the reported wall times' quotients, ANDES ran at its
+    default step, and its runs alternate with the largest batch (one ANDES run per batched call)."""
+    from dgenv.speed import simulator as bench
+
+    calls = []
+    real = bench._dgenv_run
+
+    def spy(case, batch, **kw):
+        calls.append(batch)
+        return real(case, batch, **kw)
+
+    andes_runner = bench._andes_runner
+
+    def counting_runner(case):
+        once = andes_runner(case)
+        return lambda step: (calls.append("andes"), once(step))[1]
+
+    bench._dgenv_run, bench._andes_runner = spy, counting_runner
+    try:
+        r = bench.run_bench(quick=True, repeat=2, progress=False)
+    finally:
+        bench._dgenv_run, bench._andes_runner = real, andes_runner
+    a = r["andes"]["default"]
+    assert abs(a["tstep_s"] - 1 / 30) < 1e-9 and a["wall_s"] > 0
+    assert r["ratio_single"] == pytest.approx(a["wall_s"] / r["dgenv"]["wall_s"])
+    thr = r["dgenv"]["throughput_scenario_s_per_s"][str(r["ratio_batched_B"])]
+    assert r["ratio_batched"] == pytest.approx(thr * a["wall_s"] / bench.T_END)
+    big = r["ratio_batched_B"]
+    i = calls.index(big)
+    assert calls[i:i + 4] == [big, "andes", big, "andes"]

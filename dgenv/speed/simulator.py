@@ -9,7 +9,9 @@ Reported: ANDES at its default step (1/30 s) and at dgenv's default step for the
 (``engine.choose_step``: 5 ms here); dgenv single-scenario time
 and ``ratio_single`` (ANDES default step / dgenv); batched throughput (scenario-seconds per
 wall second) for B = 1, 64, 1024 with clearing times spread over 50-150 ms, and
-``ratio_batched`` (dgenv B = 1024 throughput / ANDES default-step throughput). Accuracy: the
+``ratio_batched`` (dgenv B = 1024 throughput / ANDES default-step throughput). ANDES's
+default-step runs alternate with the B = 1024 calls, so that the ratio's two sides are measured
+in the same minutes (on a shared machine the load drifts between minutes). Accuracy: the
 largest rotor-angle and speed error of each run against a fine-step reference (dgenv RK4 at
 0.25 ms, itself validated against ANDES in tests/test_validation_andes.py). The per-case
 speeds (``_case_speeds``) fault the line of each case profile's ``sim_bench_line``
@@ -106,38 +108,53 @@ def _run_bench(quick, repeat, sizes, stages) -> dict:
     dt = Simulator(case, record="none").dt
     out["dgenv"] = {"dt_s": dt, "wall_s": single,
                     "error_vs_fine": _errors(tr.t, tr.delta[0], tr.omega[0], ref)}
-    thr = {}
+    andes_once = _andes_runner(case)
+    big = sizes[-1]
+    thr, andes_default = {}, []
     for b in sizes:
         stages.next(f"B = {b}")
         clear = FAULT["t_on"] + np.linspace(0.05, 0.15, b)
-        wall = min(_dgenv_run(case, b, clear=clear)[0] for _ in range(repeat))   # the same estimator for every B
-        thr[str(b)] = b * T_END / wall
+        walls = []
+        for _ in range(repeat):                          # the same estimator for every B
+            walls.append(_dgenv_run(case, b, clear=clear)[0])
+            if b == big and andes_once is not None:      # the ratio's two sides in the same minutes
+                andes_default.append(andes_once(None))
+        thr[str(b)] = b * T_END / min(walls)
     out["dgenv"]["throughput_scenario_s_per_s"] = thr
     stages.next("cases")
     out["cases"] = _case_speeds(repeat)
     stages.next("ANDES")
+    if andes_once is None:       # pragma: no cover - ANDES is a test extra
+        out["andes"] = None
+        return out
+    andes = {"default": _andes_record(andes_default, tr.gen_ids, ref)}
+    if not quick:
+        andes["dgenv_step"] = _andes_record([andes_once(dt)], tr.gen_ids, ref)
+    out["andes"] = andes
+    a = andes["default"]["wall_s"]
+    out["ratio_single"] = a / single
+    out["ratio_batched"] = thr[str(big)] / (T_END / a)
+    out["ratio_batched_B"] = int(big)
+    return out
+
+
+def _andes_runner(case):
+    """A function ``step -> ANDES run record`` of the benchmark's fault on ``case`` (``step``
+    None: ANDES's default), or None without ANDES."""
     try:
         from ..validation.andes_run import run_andes
         from ..validation.compare import to_andes_events
     except ImportError:          # pragma: no cover - ANDES is a test extra
-        out["andes"] = None
-        return out
+        return None
     events = to_andes_events(_events(Simulator(case, record="none").system.net))
-    andes = {}
-    for label, step in (("default", None), ("dgenv_step", None if quick else dt)):
-        if label == "dgenv_step" and quick:
-            continue
-        runs = [run_andes(case.to_dict(), events, T_END, step) for _ in range(1 if step else repeat)]
-        best = min(runs, key=lambda r: r["tds_wall_s"])
-        gens = tr.gen_ids
-        delta = np.column_stack([best[f"{g}.delta_rad"] for g in gens])
-        omega = np.column_stack([best[f"{g}.omega_pu"] for g in gens])
-        andes[label] = {"tstep_s": best["tstep"], "wall_s": best["tds_wall_s"], "suspect": best["suspect"],
-                        "error_vs_fine": _errors(best["t"], delta, omega, ref)}
-    out["andes"] = andes
-    a = andes["default"]["wall_s"]
-    out["ratio_single"] = a / single
-    big = str(sizes[-1])
-    out["ratio_batched"] = thr[big] / (T_END / a)
-    out["ratio_batched_B"] = int(big)
-    return out
+    data = case.to_dict()
+    return lambda step: run_andes(data, events, T_END, step)
+
+
+def _andes_record(runs, gens, ref) -> dict:
+    """The fastest of ``runs`` (ANDES run records): its step, wall time, warnings flag and errors."""
+    best = min(runs, key=lambda r: r["tds_wall_s"])
+    delta = np.column_stack([best[f"{g}.delta_rad"] for g in gens])
+    omega = np.column_stack([best[f"{g}.omega_pu"] for g in gens])
+    return {"tstep_s": best["tstep"], "wall_s": best["tds_wall_s"], "suspect": best["suspect"],
+            "error_vs_fine": _errors(best["t"], delta, omega, ref)}
