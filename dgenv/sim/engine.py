@@ -356,7 +356,6 @@ class Simulator:
         self._cur = np.full(batch, self._k0[0], dtype=np.int64)
         self._cond_k = [int(self._cur[0])] * batch     # pool id of self._cond[b]
         self._pending = [[] for _ in range(batch)]
-        self._due = np.full(batch, np.inf)   # time of each scenario's first pending action, s (inf: none)
         self._chunks = []
         self._last = None
         self._no_switch = None
@@ -425,11 +424,6 @@ class Simulator:
             if scenarios:
                 self._check_range(scenarios)
             return scenarios
-        if isinstance(scenarios, np.ndarray) and scenarios.dtype == np.int64 and scenarios.ndim == 1:
-            out = scenarios.tolist()
-            if out:
-                self._check_range(out)
-            return out
         return self._scenarios(scenarios).tolist()
 
     def _check_range(self, vals) -> None:
@@ -480,7 +474,7 @@ class Simulator:
             for action in key[1]:
                 probe = self._transition(probe, action)
             self._validated.add(key)
-        pending, due = self._pending, self._due  # one list object per scenario: extended in place
+        pending = self._pending                  # one list object per scenario: extended in place
         t_first = acts[0][0]
         single = acts[0] if len(acts) == 1 else None
         for b in targets:
@@ -492,7 +486,6 @@ class Simulator:
             else:
                 pend.extend(acts)
                 pend.sort(key=_time_of)                       # stable: earlier-queued first at ties
-            due[b] = pend[0][0]
 
     def set_param(self, model: str, idx, field: str, values, scenarios=None) -> None:
         """Set a controller parameter (``IEEEST.KS``, ``LFPI.kp``, ``SEXS.K`` ...) per scenario."""
@@ -616,7 +609,6 @@ class Simulator:
             self._cond[i] = c0[p]
             self._cond_k[i] = k0[p]
             self._pending[i] = []
-        self._due[b] = np.inf
         if scenarios is None:
             self._step = 0
             self._chunks = []
@@ -698,10 +690,11 @@ class Simulator:
         """Take every scenario's pending actions up to ``t1`` s: the switching arrays
         ``(sw_t, sw_s, nsw)`` of the kernel (times and pool states, per scenario)."""
         lim = t1 + 1e-9
-        pending, cond_k, trans, due = self._pending, self._cond_k, self._trans, self._due
+        pending, cond_k, trans = self._pending, self._cond_k, self._trans
         rows, cols, times, states, who, count = [], [], [], [], [], []
-        for b in np.flatnonzero(due <= lim).tolist():   # pending lists are sorted by time
-            pend = pending[b]
+        for b, pend in enumerate(pending):
+            if not pend or pend[0][0] > lim:          # pending lists are sorted by time
+                continue
             k = cond_k[b]
             n = c = 0
             last = -np.inf
@@ -721,7 +714,6 @@ class Simulator:
                     c += 1
                     last = t
             pending[b] = pend[n:] if n < len(pend) else []
-            due[b] = pend[n][0] if n < len(pend) else np.inf
             who.append(b)
             count.append(c)
             cond_k[b] = k
