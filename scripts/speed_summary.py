@@ -24,6 +24,10 @@ def _figures(run: Path) -> dict:
            "andes_default_wall_s": sim["andes"]["default"]["wall_s"], "dgenv_single_wall_s": sim["dgenv"]["wall_s"]}
     for b, v in sim["dgenv"]["throughput_scenario_s_per_s"].items():
         out[f"throughput_B{b}"] = v
+    for b, v in sim["dgenv"].get("throughput_one_thread_scenario_s_per_s", {}).items():
+        out[f"throughput_B{b}_one_thread"] = v
+    if "thread_gain" in sim["dgenv"]:
+        out["thread_gain"] = sim["dgenv"]["thread_gain"]
     for case, v in sim["cases"].items():
         out[f"{case}_ms_per_sim_s"] = 1e3 * v["wall_s_per_sim_s"]
     for case, v in env["single"].items():

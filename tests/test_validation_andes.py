@@ -112,7 +112,7 @@ def test_zip_loads_match_andes_without_fault():
 
 def test_simulator_bench_pairs_each_ratio_with_its_own_runs():
     """``dgenv bench`` (quick): the ratios are the reported wall times' quotients, ANDES ran at its
-    default step, and its runs alternate with the largest batch (one ANDES run per batched call)."""
+    default step, and its runs and the one-thread runs alternate with the largest batch's calls."""
     from dgenv.speed import simulator as bench
 
     calls = []
@@ -140,4 +140,6 @@ def test_simulator_bench_pairs_each_ratio_with_its_own_runs():
     assert r["ratio_batched"] == pytest.approx(thr * a["wall_s"] / bench.T_END)
     big = r["ratio_batched_B"]
     i = calls.index(big)
-    assert calls[i:i + 4] == [big, "andes", big, "andes"]
+    assert calls[i:i + 6] == [big, big, "andes", big, big, "andes"]      # all threads, one thread, ANDES
+    one = r["dgenv"]["throughput_one_thread_scenario_s_per_s"][str(big)]
+    assert r["dgenv"]["thread_gain"] == pytest.approx(thr / one)

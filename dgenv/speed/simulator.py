@@ -10,8 +10,10 @@ Reported: ANDES at its default step (1/30 s) and at dgenv's default step for the
 and ``ratio_single`` (ANDES default step / dgenv); batched throughput (scenario-seconds per
 wall second) for B = 1, 64, 1024 with clearing times spread over 50-150 ms, and
 ``ratio_batched`` (dgenv B = 1024 throughput / ANDES default-step throughput). ANDES's
-default-step runs alternate with the B = 1024 calls, so that the ratio's two sides are measured
-in the same minutes (on a shared machine the load drifts between minutes). Accuracy: the
+default-step runs and B = 1024 calls on one thread alternate with the B = 1024 calls, so that
+the ratio's two sides, and ``thread_gain`` (B = 1024 on every thread over one thread: what the
+other cores gave in this run), are measured in the same minutes (on a shared machine the load
+drifts between minutes). Accuracy: the
 largest rotor-angle and speed error of each run against a fine-step reference (dgenv RK4 at
 0.25 ms, itself validated against ANDES in tests/test_validation_andes.py). The per-case
 speeds (``_case_speeds``) fault the line of each case profile's ``sim_bench_line``
@@ -37,8 +39,8 @@ def _events(net, t_off=FAULT["t_off"]):
     return line_fault(net, FAULT["a"], FAULT["b"], FAULT["t_on"], t_off, FAULT["mode"], x=FAULT["x"])
 
 
-def _dgenv_run(case, batch, dt=None, record="gens", clear=None):
-    sim = Simulator(case, batch=batch, dt=dt, record=record)
+def _dgenv_run(case, batch, dt=None, record="gens", clear=None, num_threads=None):
+    sim = Simulator(case, batch=batch, dt=dt, record=record, num_threads=num_threads)
     clear = np.full(batch, FAULT["t_off"]) if clear is None else clear
     for b in range(batch):
         sim.add_events(_events(sim.system.net, float(clear[b])), scenarios=[b])
@@ -110,17 +112,22 @@ def _run_bench(quick, repeat, sizes, stages) -> dict:
                     "error_vs_fine": _errors(tr.t, tr.delta[0], tr.omega[0], ref)}
     andes_once = _andes_runner(case)
     big = sizes[-1]
-    thr, andes_default = {}, []
+    thr, andes_default, one_thread = {}, [], []
     for b in sizes:
         stages.next(f"B = {b}")
         clear = FAULT["t_on"] + np.linspace(0.05, 0.15, b)
         walls = []
         for _ in range(repeat):                          # the same estimator for every B
             walls.append(_dgenv_run(case, b, clear=clear)[0])
-            if b == big and andes_once is not None:      # the ratio's two sides in the same minutes
-                andes_default.append(andes_once(None))
+            if b == big:                                 # in the same minutes: one thread, and ANDES
+                one_thread.append(_dgenv_run(case, b, clear=clear, num_threads=1)[0])
+                if andes_once is not None:
+                    andes_default.append(andes_once(None))
         thr[str(b)] = b * T_END / min(walls)
     out["dgenv"]["throughput_scenario_s_per_s"] = thr
+    single_thread = big * T_END / min(one_thread)
+    out["dgenv"]["throughput_one_thread_scenario_s_per_s"] = {str(big): single_thread}
+    out["dgenv"]["thread_gain"] = thr[str(big)] / single_thread    # what the other cores gave in this run
     stages.next("cases")
     out["cases"] = _case_speeds(repeat)
     stages.next("ANDES")
