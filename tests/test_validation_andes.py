@@ -110,29 +110,25 @@ def test_zip_loads_match_andes_without_fault():
     assert err["angle_deg"] < 1.0 and err["speed_pu"] < 1e-4 and err["vbus_pu"] < 0.01, err
 
 
-def test_simulator_bench_pairs_each_ratio_with_its_own_runs():
+def test_simulator_bench_pairs_each_ratio_with_its_own_runs(monkeypatch):
     """``dgenv bench`` (quick): the ratios are the reported wall times' quotients, ANDES ran at its
     default step, and its runs and the one-thread runs alternate with the largest batch's calls."""
     from dgenv.speed import simulator as bench
 
     calls = []
-    real = bench._dgenv_run
+    real_run, real_runner = bench._dgenv_run, bench._andes_runner
 
     def spy(case, batch, **kw):
         calls.append(batch)
-        return real(case, batch, **kw)
-
-    andes_runner = bench._andes_runner
+        return real_run(case, batch, **kw)
 
     def counting_runner(case):
-        once = andes_runner(case)
+        once = real_runner(case)
         return lambda step: (calls.append("andes"), once(step))[1]
 
-    bench._dgenv_run, bench._andes_runner = spy, counting_runner
-    try:
-        r = bench.run_bench(quick=True, repeat=2, progress=False)
-    finally:
-        bench._dgenv_run, bench._andes_runner = real, andes_runner
+    monkeypatch.setattr(bench, "_dgenv_run", spy)
+    monkeypatch.setattr(bench, "_andes_runner", counting_runner)
+    r = bench.run_bench(quick=True, repeat=2, progress=False)
     a = r["andes"]["default"]
     assert abs(a["tstep_s"] - 1 / 30) < 1e-9 and a["wall_s"] > 0
     assert r["ratio_single"] == pytest.approx(a["wall_s"] / r["dgenv"]["wall_s"])
