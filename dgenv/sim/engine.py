@@ -618,11 +618,9 @@ class Simulator:
         """``point`` (an int, or one per scenario of ``b``) as a checked int64 array of ``b``'s shape."""
         given = np.asarray(point)
         pt = None
-        if given.dtype == np.int64 and given.shape == b.shape:
-            pt = given.copy()
-        elif np.issubdtype(given.dtype, np.integer):
-            try:
-                pt = np.array(np.broadcast_to(given, b.shape), dtype=np.int64)
+        if np.issubdtype(given.dtype, np.integer):
+            try:                              # a copy (one per scenario: no broadcast needed)
+                pt = (given if given.shape == b.shape else np.broadcast_to(given, b.shape)).astype(np.int64)
             except ValueError:
                 pass
         if pt is not None and pt.size:
