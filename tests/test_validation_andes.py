@@ -112,15 +112,18 @@ def test_zip_loads_match_andes_without_fault():
 
 def test_simulator_bench_pairs_each_ratio_with_its_own_runs(monkeypatch):
     """``dgenv bench`` (quick): the ratios are the reported wall times' quotients, ANDES ran at its
-    default step, and its runs and the one-thread runs alternate with the largest batch's calls."""
+    default step, its runs and the one-thread runs alternate with the largest batch's calls, and
+    a smaller batch's sample is as many calls as make up the largest batch."""
     from dgenv.speed import simulator as bench
 
-    calls = []
+    calls, walls = [], []
     real_run, real_runner = bench._dgenv_run, bench._andes_runner
 
     def spy(case, batch, **kw):
         calls.append(batch)
-        return real_run(case, batch, **kw)
+        wall, traj = real_run(case, batch, **kw)
+        walls.append(wall)
+        return wall, traj
 
     def counting_runner(case):
         once = real_runner(case)
@@ -139,3 +142,6 @@ def test_simulator_bench_pairs_each_ratio_with_its_own_runs(monkeypatch):
     assert calls[i:i + 6] == [big, big, "andes", big, big, "andes"]      # all threads, one thread, ANDES
     one = r["dgenv"]["throughput_one_thread_scenario_s_per_s"][str(big)]
     assert r["dgenv"]["thread_gain"] == pytest.approx(thr / one)
+    assert calls[i - 2 * big:i] == [1] * (2 * big)                         # B = 1: two samples of `big` calls
+    samples = [sum(walls[i - 2 * big:i - big]), sum(walls[i - big:i])]
+    assert r["dgenv"]["throughput_scenario_s_per_s"]["1"] == pytest.approx(big * bench.T_END / min(samples))

@@ -59,8 +59,10 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 # thread pool on a 2-core machine whose other core is busy ran a batch 2.6 times slower than one
 # thread; sleeping, it stays at least as fast as one thread and keeps most of the gain on a quiet
 # machine (vector env, N = 64, 2026-12-21: 78,600 env-steps/s with one thread, 115,000 spinning and
-# 105,000 sleeping with two; with the other core busy 77,100, 29,500 and 81,600). Read when the
-# OpenMP runtime starts, so it is set here, before any parallel kernel runs.
+# 105,000 sleeping with two; with the other core busy 77,100, 29,500 and 81,600). A bounded spin
+# (GOMP_SPINCOUNT 30,000-1,000,000) lost 1.6-4.6 times against sleeping beside a busy process
+# (docs/ROADMAP.md). Read when the OpenMP runtime starts, so it is set here, before any parallel
+# kernel runs.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 tiers.begin()

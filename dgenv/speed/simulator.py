@@ -8,7 +8,10 @@ torque in both tools), a 100 ms fault (x = 1e-4 pu) at bus 4, the end of line 4-
 Reported: ANDES at its default step (1/30 s) and at dgenv's default step for the case
 (``engine.choose_step``: 5 ms here); dgenv single-scenario time
 and ``ratio_single`` (ANDES default step / dgenv); batched throughput (scenario-seconds per
-wall second) for B = 1, 64, 1024 with clearing times spread over 50-150 ms, and
+wall second) for B = 1, 64, 1024 with clearing times spread over 50-150 ms (the best of
+``repeat`` samples, each of ``1024 / B`` calls, so that every size's sample runs the same 1,024
+scenarios: on a shared machine the best of a few short calls catches faster moments than the
+best of as many long ones), and
 ``ratio_batched`` (dgenv B = 1024 throughput / ANDES default-step throughput). ANDES's
 default-step runs and B = 1024 calls on one thread alternate with the B = 1024 calls, so that
 the ratio's two sides, and ``thread_gain`` (B = 1024 on every thread over one thread: what the
@@ -116,14 +119,15 @@ def _run_bench(quick, repeat, sizes, stages) -> dict:
     for b in sizes:
         stages.next(f"B = {b}")
         clear = FAULT["t_on"] + np.linspace(0.05, 0.15, b)
+        calls = big // b                                 # every sample runs the same `big` scenarios
         walls = []
         for _ in range(repeat):                          # the same estimator for every B
-            walls.append(_dgenv_run(case, b, clear=clear)[0])
+            walls.append(sum(_dgenv_run(case, b, clear=clear)[0] for _ in range(calls)))
             if b == big:                                 # in the same minutes: one thread, and ANDES
                 one_thread.append(_dgenv_run(case, b, clear=clear, num_threads=1)[0])
                 if andes_once is not None:
                     andes_default.append(andes_once(None))
-        thr[str(b)] = b * T_END / min(walls)
+        thr[str(b)] = calls * b * T_END / min(walls)
     out["dgenv"]["throughput_scenario_s_per_s"] = thr
     single_thread = big * T_END / min(one_thread)
     out["dgenv"]["throughput_one_thread_scenario_s_per_s"] = {str(big): single_thread}
