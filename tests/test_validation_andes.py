@@ -112,22 +112,21 @@ def test_zip_loads_match_andes_without_fault():
 
 def test_simulator_bench_pairs_each_ratio_with_its_own_runs(monkeypatch):
     """``dgenv bench`` (quick): the ratios are the reported wall times' quotients, ANDES ran at its
-    default step, its runs and the one-thread runs alternate with the largest batch's calls, and
-    a smaller batch's sample is as many calls as make up the largest batch."""
+    default step, every round runs every batch size, then the largest on one thread, then ANDES,
+    and each size's sample is as many calls as make up the largest batch."""
     from dgenv.speed import simulator as bench
 
-    calls, walls = [], []
+    calls = []                                          # (batch or "andes", wall time of the call)
     real_run, real_runner = bench._dgenv_run, bench._andes_runner
 
     def spy(case, batch, **kw):
-        calls.append(batch)
         wall, traj = real_run(case, batch, **kw)
-        walls.append(wall)
+        calls.append((batch, wall))
         return wall, traj
 
     def counting_runner(case):
         once = real_runner(case)
-        return lambda step: (calls.append("andes"), once(step))[1]
+        return lambda step: (calls.append(("andes", None)), once(step))[1]
 
     monkeypatch.setattr(bench, "_dgenv_run", spy)
     monkeypatch.setattr(bench, "_andes_runner", counting_runner)
@@ -135,13 +134,18 @@ def test_simulator_bench_pairs_each_ratio_with_its_own_runs(monkeypatch):
     a = r["andes"]["default"]
     assert abs(a["tstep_s"] - 1 / 30) < 1e-9 and a["wall_s"] > 0
     assert r["ratio_single"] == pytest.approx(a["wall_s"] / r["dgenv"]["wall_s"])
-    thr = r["dgenv"]["throughput_scenario_s_per_s"][str(r["ratio_batched_B"])]
-    assert r["ratio_batched"] == pytest.approx(thr * a["wall_s"] / bench.T_END)
     big = r["ratio_batched_B"]
-    i = calls.index(big)
-    assert calls[i:i + 6] == [big, big, "andes", big, big, "andes"]      # all threads, one thread, ANDES
+    thr = r["dgenv"]["throughput_scenario_s_per_s"]
+    assert r["ratio_batched"] == pytest.approx(thr[str(big)] * a["wall_s"] / bench.T_END)
+    batches = [c for c, _ in calls]
+    one_round = [1] * big + [big, big, "andes"]          # B = 1 (`big` calls), B = big, one thread, ANDES
+    j = batches.index("andes") - len(one_round) + 1
+    assert batches[j:j + 2 * len(one_round)] == one_round * 2
+    rounds = [calls[j + k * len(one_round):j + (k + 1) * len(one_round)] for k in range(2)]
+    best = {1: min(sum(w for _, w in rd[:big]) for rd in rounds), big: min(rd[big][1] for rd in rounds),
+            "one": min(rd[big + 1][1] for rd in rounds)}
+    assert thr["1"] == pytest.approx(big * bench.T_END / best[1])
+    assert thr[str(big)] == pytest.approx(big * bench.T_END / best[big])
     one = r["dgenv"]["throughput_one_thread_scenario_s_per_s"][str(big)]
-    assert r["dgenv"]["thread_gain"] == pytest.approx(thr / one)
-    assert calls[i - 2 * big:i] == [1] * (2 * big)                         # B = 1: two samples of `big` calls
-    samples = [sum(walls[i - 2 * big:i - big]), sum(walls[i - big:i])]
-    assert r["dgenv"]["throughput_scenario_s_per_s"]["1"] == pytest.approx(big * bench.T_END / min(samples))
+    assert one == pytest.approx(big * bench.T_END / best["one"])
+    assert r["dgenv"]["thread_gain"] == pytest.approx(thr[str(big)] / one)

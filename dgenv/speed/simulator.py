@@ -8,15 +8,15 @@ torque in both tools), a 100 ms fault (x = 1e-4 pu) at bus 4, the end of line 4-
 Reported: ANDES at its default step (1/30 s) and at dgenv's default step for the case
 (``engine.choose_step``: 5 ms here); dgenv single-scenario time
 and ``ratio_single`` (ANDES default step / dgenv); batched throughput (scenario-seconds per
-wall second) for B = 1, 64, 1024 with clearing times spread over 50-150 ms (the best of
-``repeat`` samples, each of ``1024 / B`` calls, so that every size's sample runs the same 1,024
-scenarios: on a shared machine the best of a few short calls catches faster moments than the
-best of as many long ones), and
-``ratio_batched`` (dgenv B = 1024 throughput / ANDES default-step throughput). ANDES's
-default-step runs and B = 1024 calls on one thread alternate with the B = 1024 calls, so that
-the ratio's two sides, and ``thread_gain`` (B = 1024 on every thread over one thread: what the
-other cores gave in this run), are measured in the same minutes (on a shared machine the load
-drifts between minutes). Accuracy: the
+wall second) for B = 1, 64, 1024 with clearing times spread over 50-150 ms, and
+``ratio_batched`` (dgenv B = 1024 throughput / ANDES default-step throughput). Every size's
+sample is ``1024 / B`` calls, so that each runs the same 1,024 scenarios (the best of a few
+short calls would catch faster moments of a shared machine than the best of as many long ones);
+the best of ``repeat`` samples counts. The samples are taken in rounds: every batch size, then
+B = 1024 on one thread, then ANDES at its default step, so that the sizes, the ratio's two sides
+and ``thread_gain`` (B = 1024 on every thread over one thread: what the other cores gave in this
+run) are measured in the same minutes (on a shared machine the load drifts between minutes).
+Accuracy: the
 largest rotor-angle and speed error of each run against a fine-step reference (dgenv RK4 at
 0.25 ms, itself validated against ANDES in tests/test_validation_andes.py). The per-case
 speeds (``_case_speeds``) fault the line of each case profile's ``sim_bench_line``
@@ -50,6 +50,14 @@ def _dgenv_run(case, batch, dt=None, record="gens", clear=None, num_threads=None
     t0 = time.perf_counter()
     traj = sim.run(T_END)
     return time.perf_counter() - t0, traj
+
+
+def _sample(case, batch, scenarios, num_threads=None):
+    """Wall time, s, of ``scenarios // batch`` calls of ``batch`` scenarios each (clearing times
+    spread over 50-150 ms), so that every batch size's sample runs the same scenarios."""
+    clear = FAULT["t_on"] + np.linspace(0.05, 0.15, batch)
+    return sum(_dgenv_run(case, batch, clear=clear, num_threads=num_threads)[0]
+               for _ in range(scenarios // batch))
 
 
 def _errors(t, delta, omega, ref):
@@ -91,7 +99,7 @@ def run_bench(quick: bool = False, repeat: int = 3, progress: bool = True) -> di
     """Measure and return the benchmark record (see the module docstring); ``progress``: a bar of
     the stages on stderr."""
     sizes = (1, 8) if quick else (1, 64, 1024)
-    stages = Stages(["compile", "reference", "single"] + [f"B = {b}" for b in sizes] + ["cases", "ANDES"],
+    stages = Stages(["compile", "reference", "single"] + [f"round {r + 1}" for r in range(repeat)] + ["cases", "ANDES"],
                     "dgenv bench", progress)
     try:
         return _run_bench(quick, repeat, sizes, stages)
@@ -115,19 +123,16 @@ def _run_bench(quick, repeat, sizes, stages) -> dict:
                     "error_vs_fine": _errors(tr.t, tr.delta[0], tr.omega[0], ref)}
     andes_once = _andes_runner(case)
     big = sizes[-1]
-    thr, andes_default, one_thread = {}, [], []
-    for b in sizes:
-        stages.next(f"B = {b}")
-        clear = FAULT["t_on"] + np.linspace(0.05, 0.15, b)
-        calls = big // b                                 # every sample runs the same `big` scenarios
-        walls = []
-        for _ in range(repeat):                          # the same estimator for every B
-            walls.append(sum(_dgenv_run(case, b, clear=clear)[0] for _ in range(calls)))
-            if b == big:                                 # in the same minutes: one thread, and ANDES
-                one_thread.append(_dgenv_run(case, b, clear=clear, num_threads=1)[0])
-                if andes_once is not None:
-                    andes_default.append(andes_once(None))
-        thr[str(b)] = calls * b * T_END / min(walls)
+    walls = {b: [] for b in sizes}
+    andes_default, one_thread = [], []
+    for r in range(repeat):                              # rounds: every size, then one thread and ANDES
+        stages.next(f"round {r + 1}")
+        for b in sizes:
+            walls[b].append(_sample(case, b, big))
+        one_thread.append(_sample(case, big, big, num_threads=1))
+        if andes_once is not None:
+            andes_default.append(andes_once(None))
+    thr = {str(b): big * T_END / min(walls[b]) for b in sizes}
     out["dgenv"]["throughput_scenario_s_per_s"] = thr
     single_thread = big * T_END / min(one_thread)
     out["dgenv"]["throughput_one_thread_scenario_s_per_s"] = {str(big): single_thread}
