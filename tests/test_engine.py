@@ -269,6 +269,31 @@ def test_numerical_divergence_is_flagged_per_scenario(cases):
     np.testing.assert_array_equal(tr.delta[0], tr.delta[2])
 
 
+def test_kept_records_are_written_in_place_and_stay_with_their_trajectory(cases):
+    """Records kept across calls go in place after the rows kept before (no copy at the end: a
+    trajectory shares the simulator's arrays); a scenario stopped in an earlier call gets NaN in
+    the later rows only; a trajectory given out keeps its values through a reset and a new run."""
+    from dgenv.sim.kernel import ST_GUIDED
+
+    sim = Simulator(cases("wscc9"), batch=2, record="gens")
+    sim.add_events([Fault(7, 0.1, 0.15)])
+    first = sim.run(0.3)
+    assert np.shares_memory(first.delta, sim.trajectory().delta)
+    before = first.delta.copy()
+    sim.status[1] = ST_GUIDED                         # stopped from outside, as the GPSO does
+    sim.advance(0.2)
+    tr = sim.trajectory()
+    n = before.shape[1]
+    assert tr.delta.shape[1] == n + int(round(0.2 / sim.dt))
+    np.testing.assert_array_equal(tr.delta[:, :n], before)
+    assert np.all(np.isnan(tr.delta[1, n:])) and np.all(np.isfinite(tr.delta[0]))
+    kept = tr.delta.copy()
+    sim.reset()
+    sim.add_events([Fault(5, 0.05, 0.2)])
+    sim.run(0.5)
+    np.testing.assert_array_equal(tr.delta, kept)
+
+
 def test_reactive_power_record_matches_the_power_flow(cases):
     """At rest the recorded P and Q of each machine equal the power-flow generation it replaces."""
     case = cases("wscc9")

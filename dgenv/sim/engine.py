@@ -44,7 +44,7 @@ from .kernel import ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, work_arrays
 from .kernels import for_system
 from .models import REGISTRY
 from .system import DynamicSystem
-from .trajectory import Trajectory
+from .trajectory import RecordLog, Trajectory
 
 ST_PARKED = -1   # set by Simulator.park: not integrated until Simulator.reset (the kernel skips status != 0)
 STATUS_TEXT = {ST_OK: "ok", ST_NONFINITE: "diverged (non-finite state)",
@@ -356,7 +356,7 @@ class Simulator:
         self._cur = np.full(batch, self._k0[0], dtype=np.int64)
         self._cond_k = [int(self._cur[0])] * batch     # pool id of self._cond[b]
         self._pending = [[] for _ in range(batch)]
-        self._chunks = []
+        self._log = self._new_log()
         self._last = None
         self._no_switch = None
         self._record_now()
@@ -611,7 +611,7 @@ class Simulator:
             self._pending[i] = []
         if scenarios is None:
             self._step = 0
-            self._chunks = []
+            self._log = self._new_log()          # a fresh one: trajectories given out keep their rows
             self._record_now()
 
     def _points_for(self, b: np.ndarray, point) -> np.ndarray:
@@ -763,24 +763,21 @@ class Simulator:
         sw_t, sw_s, nsw = self._schedule(t1)
         zp, vcp, zop, vcop, gonp, zsp, zsip, zspp = self._stack()
         nrec = nsteps // self.record_every if self.record != "none" else 0
-        ng, nb_ = self.system.ng, self.system.net.nb
-        # the kernel writes every record row (NaN for a stopped scenario), so no fill is needed
-        rd, ro, rv, rp, rq = (np.empty((self.batch, nrec, ng)) for _ in range(5))
-        rb = np.empty((self.batch, nrec, nb_ if self.record == "all" else 0), dtype=np.complex128)
+        kept = keep and nrec > 0
+        # kept records go in place after the rows kept so far (no copy at the end); the kernel writes
+        # every record row (NaN for a stopped scenario), so no fill is needed
+        log = self._log if kept else self._new_log(nrec)
+        rec = log.room(nrec)
         sys_ = self.system
-        clock = (step0, self.dt, nsteps, self.record_every, float(sys_.zip_vmin), self.omega_limit)
+        clock = (step0, self.dt, nsteps, self.record_every, float(sys_.zip_vmin), self.omega_limit, log.rows)
         with _threads(self.num_threads):
             self._run(clock, (self.x, self.mach, self.exc, self.pss, self.gov, self._cur), (sw_t, sw_s, nsw),
-                      (zp, vcp, zop, vcop, gonp, zsp, zsip, zspp), (rd, ro, rv, rp, rq, rb),
+                      (zp, vcp, zop, vcop, gonp, zsp, zsip, zspp), rec,
                       (self.j_speed, self.status, self.t_stop), self._work)
         self._step = step0 + nsteps
-        times = (step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt
-        chunk = Trajectory(sys_, times, rd, ro, rv, rp, rq, rb if self.record == "all" else None)
-        if self.record != "none":
-            if nrec:
-                self._last = chunk
-            if keep:
-                self._chunks.append(chunk)
+        chunk = log.commit((step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt)
+        if nrec:
+            self._last = chunk
         return chunk
 
     def run(self, t_end: float) -> Trajectory:
@@ -798,8 +795,14 @@ class Simulator:
         return self.trajectory()
 
     def trajectory(self) -> Trajectory:
-        """All records since t = 0 concatenated."""
-        return Trajectory.concat(self._chunks)
+        """Every record kept since t = 0 (or the last full :meth:`reset`). Its arrays are views of
+        the records the simulator keeps, written once by the kernel (copy them before writing
+        into them); later calls add rows after them and leave them as they are."""
+        return self._log.trajectory()
+
+    def _new_log(self, rows: int = 0) -> RecordLog:
+        nb_ = self.system.net.nb if self.record == "all" else 0
+        return RecordLog(self.system, self.batch, nb_, self.record == "all", rows)
 
     def _record_now(self):
         if self.record == "none":
@@ -814,8 +817,10 @@ class Simulator:
             self._kernel.record_point(self.x[b], self.mach[b], self.exc[b], self.pss[b], self.gov[b], zp[c], vcp[c],
                                       gonp[c], zsip[c], zspp[c], zsp[c], sys_.zip_vmin, zop[c], vcop[c],
                                       rd[b], ro[b], rv[b], rp[b], rq[b], rb[b])
-        self._last = Trajectory(sys_, np.array([self.t]), rd, ro, rv, rp, rq, rb if self.record == "all" else None)
-        self._chunks.append(self._last)
+        rec = self._log.room(1)
+        for dst, src in zip(rec, (rd, ro, rv, rp, rq, rb)):
+            dst[:, self._log.rows:self._log.rows + 1] = src
+        self._last = self._log.commit(np.array([self.t]))
 
     # ---------------- diagnostics ----------------
     def derivatives(self, scenario: int = 0) -> np.ndarray:

@@ -427,14 +427,15 @@ def _advance_scenario(b, clock, state, sched, net, rec, result, work):
     (status != 0, NaN records from then on) when its state diverges. The batch arrays are
     passed whole and sliced here (one compiled level: each level re-optimises the code it calls).
     """
-    step0, h, nsteps, rec_every, vmin, omega_limit = clock
+    step0, h, nsteps, rec_every, vmin, omega_limit, rec0 = clock
     xs, mps, eps, pps, gps, curs = state
     sw_ts, sw_ss, nsws = sched
     jaccs, status, t_stops = result
     if status[b] != ST_OK:
         if nsws[b] > 0:
             curs[b] = sw_ss[b, nsws[b] - 1]
-        _nan_rows(0, rec[0].shape[1], rec[0][b], rec[1][b], rec[2][b], rec[3][b], rec[4][b], rec[5][b])
+        _nan_rows(rec0, min(rec[0].shape[1], rec0 + nsteps // rec_every), rec[0][b], rec[1][b], rec[2][b], rec[3][b],
+                  rec[4][b], rec[5][b])
         return
     zpool, vcpool, zopool, vcopool, gonpool, zspool, zsipool, zsppool = net
     x, mp, ep, pp, gp, cur = xs[b], mps[b], eps[b], pps[b], gps[b], curs[b]
@@ -447,7 +448,7 @@ def _advance_scenario(b, clock, state, sched, net, rec, result, work):
     p = 0
     st = ST_OK
     nrec = rec_delta.shape[0]
-    r = 0
+    r = rec0
     t_stop = -1.0
     # the network in force (views taken once per switching: each view costs a reference count)
     z, vc, gon, zs, zo, vco = zpool[cur], vcpool[cur], gonpool[cur], zspool[cur], zopool[cur], vcopool[cur]
@@ -512,18 +513,20 @@ def run_batch(clock, state, sched, net, rec, result, work):
     """Advance every scenario ``b`` of the batch by ``nsteps`` steps of ``h`` from ``step0 * h``,
     the scenarios on numba's thread pool. The arguments, grouped (``B`` scenarios):
 
-    - ``clock``: ``(step0, h, nsteps, rec_every, vmin, omega_limit)`` (the ZIP loads' voltage
-      threshold ``vmin`` and the speed guard ride along as the call's scalars);
+    - ``clock``: ``(step0, h, nsteps, rec_every, vmin, omega_limit, rec0)`` (the ZIP loads' voltage
+      threshold ``vmin`` and the speed guard ride along as the call's scalars; ``rec0``: the first
+      record row this call writes, the rows before it holding records kept from earlier calls);
     - ``state``: ``(x, mach, exc, pss, gov, cur)``: states ``(B, ng, NSTATE)``, parameter rows
       and the pool index of each scenario's network condition (updated);
     - ``sched``: ``(sw_t, sw_s, nsw)``: switching times, pool states after them, and counts;
     - ``net``: the pool, one row per network condition: ``(Zred, Vc, Zout, Vcout, gen_on,
       zip_scale, zip_si, zip_sp)``;
-    - ``rec``: ``(delta, omega, vt, pe, qe, vbus)`` records ``(B, nrec, .)``, written;
+    - ``rec``: ``(delta, omega, vt, pe, qe, vbus)`` records ``(B, rows, .)``: rows ``rec0`` to
+      ``rec0 + nsteps // rec_every - 1`` written;
     - ``result``: ``(j_speed, status, t_stop)``, updated;
     - ``work``: per-scenario scratch (:func:`work_arrays`), kept between calls.
     """
-    step0, h, nsteps, rec_every, vmin, omega_limit = clock
+    step0, h, nsteps, rec_every, vmin, omega_limit, rec0 = clock
     x, mp, ep, pp, gp, cur = state
     sw_t, sw_s, nsw = sched
     z, vc, zo, vco, gon, zs, zsi, zsp = net
@@ -534,7 +537,7 @@ def run_batch(clock, state, sched, net, rec, result, work):
     # tuples of arrays into its threads): the groups are rebuilt inside. The loop index is cast to
     # the serial loop's int64 (prange makes it uint64), so both call the same compiled body.
     for b in nb.prange(x.shape[0]):
-        _advance_scenario(np.int64(b), (step0, h, nsteps, rec_every, vmin, omega_limit), (x, mp, ep, pp, gp, cur),
+        _advance_scenario(np.int64(b), (step0, h, nsteps, rec_every, vmin, omega_limit, rec0), (x, mp, ep, pp, gp, cur),
                           (sw_t, sw_s, nsw), (z, vc, zo, vco, gon, zs, zsi, zsp), (rd, ro, rv, rp, rq, rb),
                           (jacc, status, t_stop), (w0, w1, w2, w3, w4, w5))
 

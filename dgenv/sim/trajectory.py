@@ -10,6 +10,7 @@ negative) per unit on the system base. ``vphasor`` holds the complex bus voltage
 
 from __future__ import annotations
 
+import mmap
 from dataclasses import dataclass
 from typing import Optional
 
@@ -33,15 +34,6 @@ class Trajectory:
     def vbus(self) -> Optional[np.ndarray]:
         """Bus voltage magnitudes (pu), or None when not recorded."""
         return None if self.vphasor is None else np.abs(self.vphasor)
-
-    @staticmethod
-    def concat(chunks):
-        if not chunks:
-            raise ValueError("no records: the simulator was built with record='none'")
-        vb = None if chunks[0].vphasor is None else np.concatenate([c.vphasor for c in chunks], axis=1)
-        return Trajectory(chunks[0].system, np.concatenate([c.t for c in chunks]),
-                          *(np.concatenate([getattr(c, k) for c in chunks], axis=1)
-                            for k in ("delta", "omega", "vt", "pe", "qe")), vphasor=vb)
 
     @property
     def gen_ids(self):
@@ -95,3 +87,77 @@ class Trajectory:
         data = np.column_stack(list(cols.values()))
         with atomic_open(path) as fh:
             np.savetxt(fh, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+
+
+_MAPPED_BYTES = 1 << 22
+
+
+def _record_array(shape: tuple, dtype) -> np.ndarray:
+    """An uninitialised record array; from 4 MiB on, in an anonymous memory map of its own.
+
+    NumPy asks the kernel for transparent huge pages for arrays of 4 MiB and more
+    (``madvise``); where the kernel then compacts memory to find them at the page fault (THP
+    ``defrag`` = ``madvise``, a common default), a fresh 123 MB record of 1,024 scenarios took
+    16-30 % longer to write on the development machine (2026-12-21, ``ieee37_3mt`` without prime
+    movers, 5 s, two threads, alternating). Records are written once, in order, so huge pages
+    give them nothing; a plain map takes ordinary pages and is returned to the system when the
+    array goes."""
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    if nbytes < _MAPPED_BYTES:
+        return np.empty(shape, dtype=dtype)
+    return np.frombuffer(mmap.mmap(-1, nbytes), dtype=dtype).reshape(shape)
+
+
+class RecordLog:
+    """The records a Simulator keeps since t = 0, in arrays with room to grow.
+
+    A call that keeps its records writes them in place after the rows already kept
+    (:meth:`room`, then :meth:`commit`), so a run's records are written once and never copied: a
+    copy of the kept rows into a fresh array of the whole length cost a quarter to a third of a
+    1,024-scenario run on two threads (the copy is serial, and the fresh pages are faulted in by
+    one thread). Room doubles when it runs out, so many short calls copy each row a bounded
+    number of times. :meth:`trajectory` gives views of the kept rows.
+    """
+
+    def __init__(self, system, batch: int, n_buses: int, with_phasors: bool, rows: int = 0):
+        """Empty, with room for ``rows`` rows; ``n_buses`` columns of bus phasors (0 when only the
+        machines are recorded; ``with_phasors``: whether trajectories carry them)."""
+        self.system, self.batch, self.n_buses, self.with_phasors = system, batch, n_buses, with_phasors
+        self.rows = 0
+        self._alloc(rows)
+
+    def _alloc(self, cap: int) -> None:
+        ng = self.system.ng
+        self.t = np.empty(cap)
+        self.arrays = tuple(_record_array((self.batch, cap, ng), np.float64) for _ in range(5)) + \
+            (_record_array((self.batch, cap, self.n_buses), np.complex128),)
+
+    def room(self, n: int) -> tuple:
+        """The six record arrays (``delta, omega, vt, pe, qe, vphasor``; their row axis 1) with room
+        for ``n`` rows after the :attr:`rows` kept; the kept rows are moved when room grows."""
+        cap = self.t.shape[0]
+        if self.rows + n > cap:
+            old_t, old = self.t, self.arrays
+            self._alloc(max(self.rows + n, 2 * cap))
+            k = self.rows
+            self.t[:k] = old_t[:k]
+            for new, prev in zip(self.arrays, old):
+                new[:, :k] = prev[:, :k]
+        return self.arrays
+
+    def commit(self, times: np.ndarray) -> "Trajectory":
+        """Count the ``len(times)`` rows written after the kept ones as kept; their Trajectory (views)."""
+        k, n = self.rows, len(times)
+        self.t[k:k + n] = times
+        self.rows = k + n
+        return self._views(k, k + n)
+
+    def trajectory(self) -> "Trajectory":
+        """Every kept row (views)."""
+        if self.rows == 0:
+            raise ValueError("no records: the simulator was built with record='none'")
+        return self._views(0, self.rows)
+
+    def _views(self, a: int, b: int) -> "Trajectory":
+        rd, ro, rv, rp, rq, rb = (x[:, a:b] for x in self.arrays)
+        return Trajectory(self.system, self.t[a:b], rd, ro, rv, rp, rq, rb if self.with_phasors else None)
