@@ -44,7 +44,7 @@ from .kernel import ST_GUIDED, ST_NONFINITE, ST_OK, ST_OVERSPEED, work_arrays
 from .kernels import for_system
 from .models import REGISTRY
 from .system import DynamicSystem
-from .trajectory import RecordLog, Trajectory
+from .trajectory import RecordLog, Trajectory, record_arrays
 
 ST_PARKED = -1   # set by Simulator.park: not integrated until Simulator.reset (the kernel skips status != 0)
 STATUS_TEXT = {ST_OK: "ok", ST_NONFINITE: "diverged (non-finite state)",
@@ -766,16 +766,19 @@ class Simulator:
         kept = keep and nrec > 0
         # kept records go in place after the rows kept so far (no copy at the end); the kernel writes
         # every record row (NaN for a stopped scenario), so no fill is needed
-        log = self._log if kept else self._new_log(nrec)
-        rec = log.room(nrec)
         sys_ = self.system
-        clock = (step0, self.dt, nsteps, self.record_every, float(sys_.zip_vmin), self.omega_limit, log.rows)
+        if kept:
+            rec, rec0 = self._log.room(nrec), self._log.rows
+        else:
+            rec, rec0 = record_arrays(self.batch, nrec, sys_.ng, self._log.n_buses), 0
+        clock = (step0, self.dt, nsteps, self.record_every, float(sys_.zip_vmin), self.omega_limit, rec0)
         with _threads(self.num_threads):
             self._run(clock, (self.x, self.mach, self.exc, self.pss, self.gov, self._cur), (sw_t, sw_s, nsw),
                       (zp, vcp, zop, vcop, gonp, zsp, zsip, zspp), rec,
                       (self.j_speed, self.status, self.t_stop), self._work)
         self._step = step0 + nsteps
-        chunk = log.commit((step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt)
+        times = (step0 + self.record_every * np.arange(1, nrec + 1)) * self.dt
+        chunk = self._log.commit(times) if kept else Trajectory.of(sys_, times, rec, self.record == "all")
         if nrec:
             self._last = chunk
         return chunk
@@ -800,9 +803,9 @@ class Simulator:
         into them); later calls add rows after them and leave them as they are."""
         return self._log.trajectory()
 
-    def _new_log(self, rows: int = 0) -> RecordLog:
+    def _new_log(self) -> RecordLog:
         nb_ = self.system.net.nb if self.record == "all" else 0
-        return RecordLog(self.system, self.batch, nb_, self.record == "all", rows)
+        return RecordLog(self.system, self.batch, nb_, self.record == "all")
 
     def _record_now(self):
         if self.record == "none":

@@ -10,6 +10,7 @@ negative) per unit on the system base. ``vphasor`` holds the complex bus voltage
 
 from __future__ import annotations
 
+import math
 import mmap
 from dataclasses import dataclass
 from typing import Optional
@@ -29,6 +30,12 @@ class Trajectory:
     pe: np.ndarray
     qe: np.ndarray
     vphasor: Optional[np.ndarray] = None
+
+    @classmethod
+    def of(cls, system, t: np.ndarray, arrays, with_phasors: bool) -> "Trajectory":
+        """From :func:`record_arrays`-shaped ``arrays``; the phasors only ``with_phasors``."""
+        rd, ro, rv, rp, rq, rb = arrays
+        return cls(system, t, rd, ro, rv, rp, rq, rb if with_phasors else None)
 
     @property
     def vbus(self) -> Optional[np.ndarray]:
@@ -92,6 +99,15 @@ class Trajectory:
 _MAPPED_BYTES = 1 << 22
 
 
+def record_arrays(batch: int, rows: int, ng: int, n_buses: int) -> tuple:
+    """Uninitialised ``(delta, omega, vt, pe, qe, vphasor)`` arrays of ``rows`` records: five
+    ``(batch, rows, ng)`` float arrays and ``(batch, rows, n_buses)`` complex phasors."""
+    big = batch * rows * max(8 * ng, 16 * n_buses) >= _MAPPED_BYTES
+    new = _record_array if big else np.empty           # small ones (every environment step) plainly
+    return tuple(new((batch, rows, ng), np.float64) for _ in range(5)) + \
+        (new((batch, rows, n_buses), np.complex128),)
+
+
 def _record_array(shape: tuple, dtype) -> np.ndarray:
     """An uninitialised record array; from 4 MiB on, in an anonymous memory map of its own.
 
@@ -102,7 +118,7 @@ def _record_array(shape: tuple, dtype) -> np.ndarray:
     movers, 5 s, two threads, alternating). Records are written once, in order, so huge pages
     give them nothing; a plain map takes ordinary pages and is returned to the system when the
     array goes."""
-    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    nbytes = math.prod(shape) * np.dtype(dtype).itemsize
     if nbytes < _MAPPED_BYTES:
         return np.empty(shape, dtype=dtype)
     return np.frombuffer(mmap.mmap(-1, nbytes), dtype=dtype).reshape(shape)
@@ -119,18 +135,16 @@ class RecordLog:
     number of times. :meth:`trajectory` gives views of the kept rows.
     """
 
-    def __init__(self, system, batch: int, n_buses: int, with_phasors: bool, rows: int = 0):
-        """Empty, with room for ``rows`` rows; ``n_buses`` columns of bus phasors (0 when only the
-        machines are recorded; ``with_phasors``: whether trajectories carry them)."""
+    def __init__(self, system, batch: int, n_buses: int, with_phasors: bool):
+        """Empty; ``n_buses`` columns of bus phasors (0 when only the machines are recorded;
+        ``with_phasors``: whether trajectories carry them)."""
         self.system, self.batch, self.n_buses, self.with_phasors = system, batch, n_buses, with_phasors
         self.rows = 0
-        self._alloc(rows)
+        self._alloc(0)
 
     def _alloc(self, cap: int) -> None:
-        ng = self.system.ng
         self.t = np.empty(cap)
-        self.arrays = tuple(_record_array((self.batch, cap, ng), np.float64) for _ in range(5)) + \
-            (_record_array((self.batch, cap, self.n_buses), np.complex128),)
+        self.arrays = record_arrays(self.batch, cap, self.system.ng, self.n_buses)
 
     def room(self, n: int) -> tuple:
         """The six record arrays (``delta, omega, vt, pe, qe, vphasor``; their row axis 1) with room
@@ -159,5 +173,4 @@ class RecordLog:
         return self._views(0, self.rows)
 
     def _views(self, a: int, b: int) -> "Trajectory":
-        rd, ro, rv, rp, rq, rb = (x[:, a:b] for x in self.arrays)
-        return Trajectory(self.system, self.t[a:b], rd, ro, rv, rp, rq, rb if self.with_phasors else None)
+        return Trajectory.of(self.system, self.t[a:b], [x[:, a:b] for x in self.arrays], self.with_phasors)
