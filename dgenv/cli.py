@@ -144,7 +144,8 @@ def cmd_simulate(args) -> int:
     except PowerFlowError as exc:
         scaled = f"--load-scale {args.load_scale:g}: " if args.load_scale != 1.0 else ""
         raise ValueError(f"{scaled}{exc}") from None
-    # the records, their concatenation and the CSV table each hold the whole run
+    # about three times the run's records at the peak: kept records that grow move into room twice their
+    # size (old and new arrays together), and the CSV table then sits beside arrays at most twice the run
     need, avail = 3 * sim.record_bytes(args.t_end), available_memory()
     if need > avail:
         raise ValueError(f"--t-end {args.t_end:g}: {round(args.t_end / sim.dt)} steps of {sim.dt:g} s need about "
