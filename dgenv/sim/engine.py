@@ -804,8 +804,7 @@ class Simulator:
         return self._log.trajectory()
 
     def _new_log(self) -> RecordLog:
-        nb_ = self.system.net.nb if self.record == "all" else 0
-        return RecordLog(self.system, self.batch, nb_, self.record == "all")
+        return RecordLog(self.system, self.batch, self.system.net.nb if self.record == "all" else 0)
 
     def _record_now(self):
         if self.record == "none":

@@ -135,10 +135,10 @@ class RecordLog:
     number of times. :meth:`trajectory` gives views of the kept rows.
     """
 
-    def __init__(self, system, batch: int, n_buses: int, with_phasors: bool):
-        """Empty; ``n_buses`` columns of bus phasors (0 when only the machines are recorded;
-        ``with_phasors``: whether trajectories carry them)."""
-        self.system, self.batch, self.n_buses, self.with_phasors = system, batch, n_buses, with_phasors
+    def __init__(self, system, batch: int, n_buses: int):
+        """Empty; ``n_buses`` columns of bus phasors (0 when only the machines are recorded, and
+        then trajectories carry none)."""
+        self.system, self.batch, self.n_buses = system, batch, n_buses
         self.rows = 0
         self._alloc(0)
 
@@ -173,4 +173,4 @@ class RecordLog:
         return self._views(0, self.rows)
 
     def _views(self, a: int, b: int) -> "Trajectory":
-        return Trajectory.of(self.system, self.t[a:b], [x[:, a:b] for x in self.arrays], self.with_phasors)
+        return Trajectory.of(self.system, self.t[a:b], [x[:, a:b] for x in self.arrays], self.n_buses > 0)
